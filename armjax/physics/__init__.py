@@ -1,0 +1,43 @@
+"""Physics backends: `mujoco` (MuJoCo C batch), `mjx` (MuJoCo XLA), `auto`."""
+
+from __future__ import annotations
+
+import jax
+import mujoco
+
+from armjax.physics.base import Physics, prepare_model, substeps
+
+BACKENDS = ("mujoco", "mjx", "auto")
+
+
+def resolve(name: str) -> str:
+    """`auto` → `mjx` on an accelerator, `mujoco` on the CPU."""
+    if name not in BACKENDS:
+        raise ValueError(f"unknown physics backend {name!r}; choose one of {BACKENDS}")
+    if name == "auto":
+        return "mujoco" if jax.default_backend() == "cpu" else "mjx"
+    return name
+
+
+def make(
+    name: str,
+    model: mujoco.MjModel,
+    ctrl_dt: float,
+    *,
+    constraints: bool = False,
+    nthread: int = 0,
+) -> Physics:
+    """Builds a backend over a copy of `model` prepared for learning."""
+    name = resolve(name)
+    model = prepare_model(model, constraints=constraints)
+    n = substeps(model, ctrl_dt)
+    if name == "mujoco":
+        from armjax.physics.mujoco_batch import MujocoBatchPhysics
+
+        return MujocoBatchPhysics(model, n, nthread=nthread)
+    from armjax.physics.mjx import MjxPhysics
+
+    return MjxPhysics(model, n)
+
+
+__all__ = ["BACKENDS", "Physics", "make", "prepare_model", "resolve", "substeps"]

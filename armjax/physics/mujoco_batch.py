@@ -1,0 +1,68 @@
+"""MuJoCo C, stepped from inside compiled JAX code.
+
+`jax.pure_callback` hands the whole (vmapped) batch to the host in one call;
+`mujoco.batch.Batch` then steps every simulation on all cores. The batch is
+scratch space: each call writes the complete integration state in and reads it
+back out, so the callback is a pure function of its inputs.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import batch as mj_batch
+
+
+class MujocoBatchPhysics:
+    """Physics backend `mujoco`: MuJoCo C batch through a host callback."""
+
+    name = "mujoco"
+
+    def __init__(self, model: mujoco.MjModel, n_substeps: int, nthread: int = 0):
+        self.model = model
+        self.n_substeps = n_substeps
+        self.nthread = nthread
+        self._batches: dict[int, mj_batch.Batch] = {}
+        self._lock = threading.Lock()
+
+    def _batch(self, nsim: int) -> mj_batch.Batch:
+        b = self._batches.get(nsim)
+        if b is None:
+            b = mj_batch.Batch(self.model, nsim=nsim, nthread=self.nthread)
+            self._batches[nsim] = b
+        return b
+
+    def step_numpy(
+        self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Steps arrays of shape (..., nq), (..., nv), (..., nu) on the host."""
+        lead = np.broadcast_shapes(qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1])
+        nsim = int(np.prod(lead, dtype=np.int64))
+        m = self.model
+        with self._lock:  # a Batch must not be driven from two threads at once
+            b = self._batch(nsim)
+            b.bind("qpos")[:] = np.broadcast_to(qpos, lead + (m.nq,)).reshape(nsim, m.nq)
+            b.bind("qvel")[:] = np.broadcast_to(qvel, lead + (m.nv,)).reshape(nsim, m.nv)
+            b.bind("ctrl")[:] = np.broadcast_to(ctrl, lead + (m.nu,)).reshape(nsim, m.nu)
+            b.bind("time")[:] = 0.0
+            b.step(nstep=self.n_substeps)
+            qpos_out = b.bind("qpos").astype(np.float32).reshape(lead + (m.nq,))
+            qvel_out = b.bind("qvel").astype(np.float32).reshape(lead + (m.nv,))
+        return qpos_out, qvel_out
+
+    def step(
+        self, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        out_type = (
+            jax.ShapeDtypeStruct(qpos.shape, jnp.float32),
+            jax.ShapeDtypeStruct(qvel.shape, jnp.float32),
+        )
+        # expand_dims: nested vmaps (seeds × envs) arrive as one host call
+        # with all batch axes in front, which becomes one MuJoCo batch.
+        return jax.pure_callback(
+            self.step_numpy, out_type, qpos, qvel, ctrl, vmap_method="expand_dims"
+        )
