@@ -1,0 +1,308 @@
+"""PPO as one compiled function: rollout, GAE, epochs and minibatches under `lax.scan`.
+
+`make_train(env, space, config)` returns a `Trainer` whose pieces are pure:
+
+* `init(key) -> TrainState`
+* `iterate(state, n) -> (state, metrics)`: n PPO iterations in one XLA call,
+  metrics stacked per iteration. The host loop (train.py, logging,
+  checkpoints) calls this in chunks.
+* `train(key) -> (state, metrics)`: the whole run in one call, for
+  `jax.vmap` over seeds and for benchmarks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable, NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from armjax.envs.base import Env, State
+from armjax.normalize import RunningStats
+from armjax.ppo import losses
+from armjax.ppo.networks import ActorCritic
+from armjax.spaces.base import ActionSpace
+
+RATIOS = ("joint", "per_head")
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    num_envs: int = 1024
+    rollout_length: int = 16
+    num_epochs: int = 4
+    num_minibatches: int = 8
+    learning_rate: float = 1e-3
+    anneal_lr: bool = False
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    value_clip_eps: float | None = None
+    value_coef: float = 0.5
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    shared_trunk: bool = False
+    normalize_observations: bool = True
+    normalize_advantages: bool = True
+    reward_scaling: bool = False
+    bootstrap_truncation: bool = True
+    ratio: str = "joint"
+    total_env_steps: int = 2_000_000
+
+    def __post_init__(self):
+        if self.ratio not in RATIOS:
+            raise ValueError(f"ppo.ratio={self.ratio!r}; choose one of {RATIOS}")
+        batch = self.num_envs * self.rollout_length
+        if batch % self.num_minibatches:
+            raise ValueError(
+                f"num_envs × rollout_length = {batch} is not divisible by "
+                f"num_minibatches = {self.num_minibatches}"
+            )
+
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.num_envs * self.rollout_length
+
+    @property
+    def num_iterations(self) -> int:
+        return max(1, math.ceil(self.total_env_steps / self.steps_per_iteration))
+
+
+@struct.dataclass
+class TrainState:
+    params: Any
+    opt_state: Any
+    obs_stats: RunningStats
+    # discounted return per env and its running stats, for reward scaling
+    return_stats: RunningStats
+    running_return: jax.Array
+    env_state: State
+    key: jax.Array
+    iteration: jax.Array
+    env_steps: jax.Array
+
+
+class Transition(NamedTuple):
+    obs: jax.Array  # normalized, as the policy saw it
+    action: jax.Array
+    logp: jax.Array
+    value: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    truncation: jax.Array
+    final_value: jax.Array
+    metrics: dict
+
+
+class Trainer(NamedTuple):
+    config: PPOConfig
+    network: nn.Module
+    init: Callable[[jax.Array], TrainState]
+    iterate: Callable[[TrainState, int], tuple[TrainState, dict]]
+    train: Callable[[jax.Array], tuple[TrainState, dict]]
+    policy: Callable[..., jax.Array]
+
+
+def episode_summary(metrics: dict) -> dict:
+    """Per-iteration figures from a rollout's per-step env metrics (T, N)."""
+    ends = metrics["episode_end"].sum()
+    n = jnp.maximum(ends, 1.0)
+    out = {
+        "episodes": ends,
+        "success_rate": metrics["success"].sum() / n,
+        "collision_rate": metrics["collision"].sum() / n,
+        "episode_return": metrics["episode_return"].sum() / n,
+        "episode_length": metrics["episode_length"].sum() / n,
+        "distance": metrics["distance"].mean(),
+        "nan_actions": metrics["nan_actions"].sum(),
+        "physics_resets": metrics["physics_resets"].sum(),
+    }
+    out.update({k: v.mean() for k, v in metrics.items() if k.startswith("reward/")})
+    return out
+
+
+def make_train(
+    env: Env, space: ActionSpace, config: PPOConfig, axis_name: str | None = None
+) -> Trainer:
+    """Builds the compiled PPO pieces for `env` with actions from `space`.
+
+    With `axis_name`, gradients and statistics are averaged across that mapped
+    axis (one replica per device), so the same code runs data-parallel.
+    """
+    c = config
+    network = ActorCritic(
+        policy_head=space.head(), hidden=c.hidden, activation=c.activation, shared=c.shared_trunk
+    )
+    updates_per_iteration = c.num_epochs * c.num_minibatches
+    if c.anneal_lr:
+        lr = optax.linear_schedule(c.learning_rate, 0.0, c.num_iterations * updates_per_iteration)
+    else:
+        lr = c.learning_rate
+    optimizer = optax.chain(optax.clip_by_global_norm(c.max_grad_norm), optax.adam(lr, eps=1e-5))
+    minibatch_size = c.steps_per_iteration // c.num_minibatches
+    v_reset = jax.vmap(env.reset)
+    v_step = jax.vmap(env.step)
+
+    def normalize(stats: RunningStats, obs: jax.Array) -> jax.Array:
+        return stats.normalize(obs) if c.normalize_observations else obs
+
+    def init(key: jax.Array) -> TrainState:
+        k_net, k_env, k_run = jax.random.split(key, 3)
+        params = network.init(k_net, jnp.zeros((1, env.observation_size)))
+        env_state = v_reset(jax.random.split(k_env, c.num_envs))
+        return TrainState(
+            params=params,
+            opt_state=optimizer.init(params),
+            obs_stats=RunningStats.zeros(env.observation_size),
+            return_stats=RunningStats.zeros(1),
+            running_return=jnp.zeros(c.num_envs),
+            env_state=env_state,
+            key=k_run,
+            iteration=jnp.zeros((), jnp.int32),
+            env_steps=jnp.zeros((), jnp.float32),
+        )
+
+    def rollout(ts: TrainState, key: jax.Array):
+        def step(carry, k):
+            env_state, running_return = carry
+            obs = normalize(ts.obs_stats, env_state.obs)
+            dist, value = network.apply(ts.params, obs)
+            action = space.sample(dist, k)
+            logp = space.log_prob(dist, action)
+            next_state = v_step(env_state, space.decode(action, env, env_state))
+            if c.bootstrap_truncation:
+                final_obs = normalize(ts.obs_stats, next_state.info["final_obs"])
+                final_value = network.apply(ts.params, final_obs, method=ActorCritic.value)
+            else:
+                final_value = jnp.zeros_like(value)
+            reward = next_state.reward
+            running_return = running_return * c.gamma * (1.0 - next_state.done) + reward
+            tr = Transition(
+                obs=obs,
+                action=action,
+                logp=logp,
+                value=value,
+                reward=reward,
+                done=next_state.done,
+                truncation=next_state.truncation,
+                final_value=final_value,
+                metrics=next_state.metrics,
+            )
+            return (next_state, running_return), (tr, running_return, env_state.obs)
+
+        keys = jax.random.split(key, c.rollout_length)
+        (env_state, running_return), (traj, returns_seen, raw_obs) = jax.lax.scan(
+            step, (ts.env_state, ts.running_return), keys
+        )
+        return env_state, running_return, traj, returns_seen, raw_obs
+
+    def loss_fn(params, mb: Transition, advantages, returns):
+        dist, values = network.apply(params, mb.obs)
+        terms = losses.ppo_loss_terms(
+            space.log_prob(dist, mb.action),
+            mb.logp,
+            advantages,
+            values,
+            mb.value,
+            returns,
+            space.entropy(dist),
+            clip_eps=c.clip_eps,
+            value_clip_eps=c.value_clip_eps,
+            normalize_advantages=c.normalize_advantages,
+            per_head=c.ratio == "per_head",
+        )
+        total = terms["policy_loss"] + c.value_coef * terms["value_loss"] - c.entropy_coef * terms["entropy"]
+        return total, terms
+
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+
+    def one_iteration(ts: TrainState, _):
+        key, k_roll, k_perm = jax.random.split(ts.key, 3)
+        env_state, running_return, traj, returns_seen, raw_obs = rollout(ts, k_roll)
+
+        reward_scale = 1.0
+        return_stats = ts.return_stats
+        if c.reward_scaling:
+            return_stats = return_stats.update(returns_seen[..., None], axis_name)
+            reward_scale = 1.0 / return_stats.std[0]
+        last_value = network.apply(
+            ts.params, normalize(ts.obs_stats, env_state.obs), method=ActorCritic.value
+        )
+        advantages, returns = losses.gae(
+            traj.reward * reward_scale,
+            traj.value,
+            traj.done,
+            traj.truncation,
+            traj.final_value,
+            last_value,
+            c.gamma,
+            c.gae_lambda,
+        )
+
+        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (traj, advantages, returns))
+
+        def epoch(carry, k):
+            params, opt_state = carry
+            perm = jax.random.permutation(k, c.steps_per_iteration)
+            shuffled = jax.tree.map(
+                lambda x: x[perm].reshape((c.num_minibatches, minibatch_size) + x.shape[1:]), flat
+            )
+
+            def minibatch(carry, mb):
+                params, opt_state = carry
+                tr, adv, ret = mb
+                (_, terms), grads = grad_fn(params, tr, adv, ret)
+                if axis_name is not None:
+                    grads = jax.lax.pmean(grads, axis_name)
+                updates, opt_state = optimizer.update(grads, opt_state, params)
+                return (optax.apply_updates(params, updates), opt_state), terms
+
+            return jax.lax.scan(minibatch, (params, opt_state), shuffled)
+
+        (params, opt_state), terms = jax.lax.scan(
+            epoch, (ts.params, ts.opt_state), jax.random.split(k_perm, c.num_epochs)
+        )
+
+        obs_stats = ts.obs_stats.update(raw_obs, axis_name) if c.normalize_observations else ts.obs_stats
+        var_returns = jnp.var(returns)
+        explained = 1.0 - jnp.var(returns - traj.value) / (var_returns + 1e-8)
+        metrics = episode_summary(traj.metrics)
+        metrics.update({k: v.mean() for k, v in terms.items()})
+        metrics["explained_variance"] = explained
+        metrics["learning_rate"] = (
+            lr(ts.iteration * updates_per_iteration) if callable(lr) else jnp.asarray(lr)
+        )
+        steps = c.steps_per_iteration * (1 if axis_name is None else jax.lax.psum(1, axis_name))
+        new = TrainState(
+            params=params,
+            opt_state=opt_state,
+            obs_stats=obs_stats,
+            return_stats=return_stats,
+            running_return=running_return,
+            env_state=env_state,
+            key=key,
+            iteration=ts.iteration + 1,
+            env_steps=ts.env_steps + steps,
+        )
+        metrics["env_steps"] = new.env_steps
+        return new, metrics
+
+    def iterate(ts: TrainState, n: int) -> tuple[TrainState, dict]:
+        return jax.lax.scan(one_iteration, ts, None, length=n)
+
+    def train(key: jax.Array) -> tuple[TrainState, dict]:
+        return iterate(init(key), c.num_iterations)
+
+    def policy(params, obs_stats: RunningStats, obs: jax.Array, key: jax.Array | None = None):
+        """Actions for raw observations: the mode, or a sample when `key` is given."""
+        dist, _ = network.apply(params, normalize(obs_stats, obs))
+        return space.mode(dist) if key is None else space.sample(dist, key)
+
+    return Trainer(config=c, network=network, init=init, iterate=iterate, train=train, policy=policy)
