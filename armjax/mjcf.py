@@ -631,8 +631,8 @@ def load_model(name_or_path: str = "scene_reach") -> mujoco.MjModel:
     A ``.urdf`` path is converted on the fly with default settings.
     """
     p = Path(name_or_path)
-    candidates = [p] if p.is_absolute() else [p]
-    if not p.is_absolute() and len(p.parts) == 1:
+    candidates = [p]
+    if not p.is_absolute() and len(p.parts) == 1:  # a bare name: look in MJCF_DIR first
         d = _mjcf_dir()
         candidates = [d / p, d / f"{p}.xml", p]
     for c in candidates:
