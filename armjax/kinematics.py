@@ -23,11 +23,62 @@ def _quat_to_mat(q: np.ndarray) -> np.ndarray:
     return m.reshape(3, 3)
 
 
-def _axis_angle(axis: jax.Array, angle: jax.Array) -> jax.Array:
-    """Rotation matrix about a unit `axis` by `angle` (Rodrigues)."""
-    x, y, z = axis
-    k = jnp.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return jnp.eye(3) + jnp.sin(angle) * k + (1.0 - jnp.cos(angle)) * (k @ k)
+# Poses are kept as nested lists of scalars and multiplied out term by term,
+# skipping the constant zeros: under vmap every entry is an (N,) array, XLA on
+# the CPU fuses the whole chain into a few loops, and a principal-axis joint
+# costs a handful of multiplies instead of batched 3×3 GEMMs.
+Mat = list  # 3×3 as [[a, b, c], ...] of scalars (traced or constant floats)
+
+
+def _mul(x, y):
+    if isinstance(x, float) and x == 0.0 or isinstance(y, float) and y == 0.0:
+        return 0.0
+    if isinstance(x, float) and x == 1.0:
+        return y
+    if isinstance(y, float) and y == 1.0:
+        return x
+    return x * y
+
+
+def _add(*terms):
+    terms = [t for t in terms if not (isinstance(t, float) and t == 0.0)]
+    if not terms:
+        return 0.0
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
+
+
+def _mm(a: Mat, b: Mat) -> Mat:
+    return [[_add(*(_mul(a[i][k], b[k][j]) for k in range(3))) for j in range(3)] for i in range(3)]
+
+
+def _mv(a: Mat, v) -> list:
+    return [_add(*(_mul(a[i][k], v[k]) for k in range(3))) for i in range(3)]
+
+
+def _const(m: np.ndarray) -> Mat:
+    return [[float(x) for x in row] for row in np.asarray(m, dtype=np.float64)]
+
+
+def _axis_angle(axis: np.ndarray, angle: jax.Array) -> Mat:
+    """Rotation about a constant unit `axis` by `angle` (Rodrigues, expanded)."""
+    x, y, z = (float(a) for a in axis)
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    t = 1.0 - c
+    k = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
+    kk = _const(np.array(k) @ np.array(k))
+    eye = _const(np.eye(3))
+    return [[_add(eye[i][j], _mul(k[i][j], s), _mul(kk[i][j], t)) for j in range(3)] for i in range(3)]
+
+
+def _stack_vec(v: list) -> jax.Array:
+    return jnp.stack([jnp.asarray(x, jnp.float32) for x in v])
+
+
+def _stack_mat(m: Mat) -> jax.Array:
+    return jnp.stack([_stack_vec(row) for row in m])
 
 
 @struct.dataclass
@@ -65,31 +116,42 @@ class Chain:
     def nbody(self) -> int:
         return len(self.body_parent)
 
-    def body_poses(self, qpos: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """World positions (nbody, 3) and rotations (nbody, 3, 3); body 0 is the world."""
-        pos = [jnp.zeros(3)]
-        rot = [jnp.eye(3)]
+    def _poses(self, qpos: jax.Array) -> tuple[list, list]:
+        """Per body: world position (3 scalars) and rotation (3×3 scalars)."""
+        pos: list = [[0.0, 0.0, 0.0]]
+        rot: list = [_const(np.eye(3))]
         for b in range(1, self.nbody):
             if not self.body_in_arm[b]:
                 pos.append(pos[0])
                 rot.append(rot[0])
                 continue
             p, r = pos[self.body_parent[b]], rot[self.body_parent[b]]
-            p = p + r @ self.body_pos[b]
-            r = r @ self.body_rot[b]
+            p = [_add(pi, di) for pi, di in zip(p, _mv(r, [float(x) for x in self.body_pos[b]]))]
+            r = _mm(r, _const(self.body_rot[b]))
             j = self.body_qadr[b]
             if j >= 0:
                 rj = _axis_angle(self.joint_axis[b], qpos[j])
-                anchor = self.joint_pos[b]
-                p = p + r @ (anchor - rj @ anchor)
-                r = r @ rj
+                anchor = [float(x) for x in self.joint_pos[b]]
+                if any(anchor):
+                    shift = [_add(a, _mul(-1.0, x)) for a, x in zip(anchor, _mv(rj, anchor))]
+                    p = [_add(pi, di) for pi, di in zip(p, _mv(r, shift))]
+                r = _mm(r, rj)
             pos.append(p)
             rot.append(r)
-        return jnp.stack(pos), jnp.stack(rot)
+        return pos, rot
+
+    def body_poses(self, qpos: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """World positions (nbody, 3) and rotations (nbody, 3, 3); body 0 is the world."""
+        pos, rot = self._poses(qpos)
+        return jnp.stack([_stack_vec(p) for p in pos]), jnp.stack([_stack_mat(r) for r in rot])
+
+    def _point(self, pos: list, rot: list, body: int, local: np.ndarray) -> list:
+        off = _mv(rot[body], [float(x) for x in local])
+        return [_add(p, o) for p, o in zip(pos[body], off)]
 
     def ee_pos(self, qpos: jax.Array) -> jax.Array:
-        pos, rot = self.body_poses(qpos)
-        return pos[self.site_body] + rot[self.site_body] @ self.site_pos
+        pos, rot = self._poses(qpos)
+        return _stack_vec(self._point(pos, rot, self.site_body, self.site_pos))
 
     def ee_jacobian(self, qpos: jax.Array) -> jax.Array:
         """d ee_pos / d qpos, (3, nq)."""
@@ -100,14 +162,15 @@ class Chain:
 
     def ee_and_capsules(self, qpos: jax.Array) -> tuple[jax.Array, Capsules]:
         """Both at once, sharing one pass over the chain."""
-        pos, rot = self.body_poses(qpos)
-        ee = pos[self.site_body] + rot[self.site_body] @ self.site_pos
-        idx = np.asarray(self.capsule_body, dtype=np.int32)
-        p, r = pos[idx], rot[idx]
-        center = p + jnp.einsum("nij,nj->ni", r, self.capsule_center)
-        half = jnp.einsum("nij,nj->ni", r, self.capsule_axis) * self.capsule_half[:, None]
+        pos, rot = self._poses(qpos)
+        ee = _stack_vec(self._point(pos, rot, self.site_body, self.site_pos))
+        a, b = [], []
+        for i, body in enumerate(self.capsule_body):
+            half = self.capsule_axis[i] * self.capsule_half[i]
+            a.append(_stack_vec(self._point(pos, rot, body, self.capsule_center[i] - half)))
+            b.append(_stack_vec(self._point(pos, rot, body, self.capsule_center[i] + half)))
         radius = jnp.asarray(self.capsule_radius, dtype=jnp.float32)
-        return ee, Capsules(a=center - half, b=center + half, radius=radius)
+        return ee, Capsules(a=jnp.stack(a), b=jnp.stack(b), radius=radius)
 
 
 COLLISION_GROUP = 3

@@ -61,15 +61,63 @@ class Env(abc.ABC):
     def step(self, state: State, action: jax.Array) -> State:
         """One control step; an episode that ends is replaced by a fresh one."""
         state = self.step_episode(state, action)
-        key, reset_key = jax.random.split(state.info["rng"])
-        fresh = self.reset(reset_key)
-        ended = state.done.astype(bool)  # a scalar: the API is per environment
+        next_key, reset_key = jax.random.split(state.info["rng"])
+        return _swap_in(state, self.reset(reset_key), state.done.astype(bool), next_key)
 
-        def pick(new, old):
-            return jnp.where(ended, new, old)
 
-        physics = jax.tree.map(pick, fresh.physics, state.physics)
-        info = {k: pick(fresh.info[k], v) if k in fresh.info else v for k, v in state.info.items()}
-        info["final_obs"] = state.obs
-        info["rng"] = key
-        return state.replace(physics=physics, obs=pick(fresh.obs, state.obs), info=info)
+def _swap_in(state: State, fresh: State, ended: jax.Array, key: jax.Array) -> State:
+    """`state` with the ended episodes replaced by `fresh` ones (any batch shape)."""
+
+    def pick(new, old):
+        mask = ended.reshape(ended.shape + (1,) * (old.ndim - ended.ndim))
+        return jnp.where(mask, new, old)
+
+    info = {k: pick(fresh.info[k], v) if k in fresh.info else v for k, v in state.info.items()}
+    info["final_obs"] = state.obs
+    # an env's key advances only when it starts an episode, so the batched
+    # path below needs to split keys for the resetting envs alone
+    info["rng"] = pick(key, state.info["rng"])
+    return state.replace(
+        physics=jax.tree.map(pick, fresh.physics, state.physics),
+        obs=pick(fresh.obs, state.obs),
+        info=info,
+    )
+
+
+def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | None = None) -> State:
+    """`vmap(env.step)` over a (N,) batch, resetting only the envs that ended.
+
+    Bitwise the same as `jax.vmap(env.step)`, but cheaper: a fresh episode is
+    drawn only for the (at most `max_resets`) environments whose episode
+    ended, gathered into a compact batch, instead of for all N and then
+    discarded. Steps where more than `max_resets` episodes end at once (e.g.
+    synchronized time limits) take the full path.
+    """
+    states = jax.vmap(env.step_episode)(states, actions)
+    ended = states.done.astype(bool)
+    n = ended.shape[0]
+
+    def everything(states: State) -> State:
+        keys = jax.vmap(jax.random.split)(states.info["rng"])
+        return _swap_in(states, jax.vmap(env.reset)(keys[:, 1]), ended, keys[:, 0])
+
+    if max_resets is None or max_resets >= n:
+        return everything(states)
+
+    def compact(states: State) -> State:
+        idx = jnp.nonzero(ended, size=max_resets, fill_value=n)[0]
+        keys = jax.vmap(jax.random.split)(states.info["rng"][jnp.minimum(idx, n - 1)])
+        fresh = jax.vmap(env.reset)(keys[:, 1])
+        # scatter the fresh episodes over the ended ones (padding is dropped);
+        # only physics, obs and info (with the advanced keys) are read
+        fresh_info = {**fresh.info, "rng": keys[:, 0]}
+        full = jax.tree.map(
+            lambda old, new: old.at[idx].set(new, mode="drop"),
+            (states.physics, states.obs, states.info),
+            (fresh.physics, fresh.obs, fresh_info),
+        )
+        merged = states.replace(physics=full[0], obs=full[1], info=full[2])
+        return _swap_in(states, merged, ended, full[2]["rng"])
+
+    return jax.lax.cond(ended.sum() <= max_resets, compact, everything, states)
+

@@ -62,8 +62,9 @@ class ReachConfig:
     obstacle_path_span: tuple[float, float] = (0.3, 0.7)
     obstacle_margin: float = 0.03  # free space kept around start and goal poses
     clearance_obs_scale: float = 0.2  # observation: clip(clearance, 0, s) / s
-    # candidates drawn per reset; the first valid one is used
-    sample_candidates: int = 16
+    # candidates drawn per reset; the first valid one is used (≈77% of
+    # "home" targets are valid, so 8 candidates fail about once in 10^5)
+    sample_candidates: int = 8
 
 
 TARGET_REGIONS = ("home", "full")

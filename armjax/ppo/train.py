@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from armjax.envs.base import Env, State
+from armjax.envs.base import Env, State, vector_step
 from armjax.normalize import RunningStats
 from armjax.ppo import losses
 from armjax.ppo.networks import ActorCritic
@@ -53,6 +53,9 @@ class PPOConfig:
     normalize_advantages: bool = True
     reward_scaling: bool = False
     bootstrap_truncation: bool = True
+    # fresh episodes are drawn for at most this fraction of envs per step
+    # (more at once, e.g. synchronized time limits, take the full path)
+    max_reset_fraction: float = 1 / 16
     ratio: str = "joint"
     total_env_steps: int = 2_000_000
 
@@ -148,7 +151,10 @@ def make_train(
     optimizer = optax.chain(optax.clip_by_global_norm(c.max_grad_norm), optax.adam(lr, eps=1e-5))
     minibatch_size = c.steps_per_iteration // c.num_minibatches
     v_reset = jax.vmap(env.reset)
-    v_step = jax.vmap(env.step)
+    max_resets = max(1, int(c.num_envs * c.max_reset_fraction))
+
+    def v_step(states: State, actions: jax.Array) -> State:
+        return vector_step(env, states, actions, max_resets)
 
     def normalize(stats: RunningStats, obs: jax.Array) -> jax.Array:
         return stats.normalize(obs) if c.normalize_observations else obs

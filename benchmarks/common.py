@@ -1,0 +1,95 @@
+"""Shared pieces of the benchmark scripts: machine description, tables, JSON results."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import re
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Iterable
+
+import jax
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+PACKAGES = ("armjax", "jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "brax", "torch", "stable-baselines3", "gymnasium")
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine() -> dict[str, Any]:
+    dev = jax.devices()[0]
+    return {
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "jax_backend": jax.default_backend(),
+        "device": dev.device_kind,
+        "device_count": jax.device_count(),
+        "hostname": platform.node(),
+        "python": platform.python_version(),
+    }
+
+
+def machine_tag() -> str:
+    """Short file-name tag: `cpu-2core`, `nvidia-h100-80gb-hbm3`, ..."""
+    if jax.default_backend() == "cpu":
+        return f"cpu-{os.cpu_count()}core"
+    kind = jax.devices()[0].device_kind
+    n = jax.device_count()
+    tag = re.sub(r"[^a-z0-9]+", "-", kind.lower()).strip("-")
+    return tag if n == 1 else f"{tag}-x{n}"
+
+
+def versions() -> dict[str, str]:
+    out = {}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def write_results(name: str, rows: list[dict], config: dict, tag: str | None = None, **extra: Any) -> Path:
+    RESULTS_DIR.mkdir(parents=True, exist_ok=True)
+    path = RESULTS_DIR / f"{name}-{tag or machine_tag()}.json"
+    doc = {
+        "benchmark": name,
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(),
+        "versions": versions(),
+        "config": config,
+        "rows": rows,
+        **extra,
+    }
+    path.write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    print(f"wrote {path}")
+    return path
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.3g}"
+    return str(v)
+
+
+def print_table(rows: Iterable[dict], header: bool = True) -> None:
+    rows = list(rows)
+    if not rows:
+        return
+    keys = list(rows[0])
+    widths = {k: max(len(k), 14) for k in keys}
+    if header:
+        print("  ".join(k.rjust(widths[k]) for k in keys))
+    for r in rows:
+        print("  ".join(_fmt(r.get(k)).rjust(widths[k]) for k in keys), flush=True)

@@ -1,0 +1,120 @@
+"""Environment steps/s per physics backend, against raw MuJoCo C batch stepping.
+
+    python benchmarks/env_throughput.py                      # CPU default: mujoco backend
+    python benchmarks/env_throughput.py --backends mujoco mjx --envs 4096 16384 65536
+
+For each backend and env count: a jitted `lax.scan` of `--steps` control steps
+of `vector_step` (the path the trainer uses: `vmap(env.step)` with compacted
+auto-reset) under uniform random actions: physics, kinematics, reward, resets. The raw row steps
+the same prepared model with `mujoco.batch.Batch` in a plain Python loop: the
+physical limit for the CPU path. The two are timed alternately, `--repeats`
+times each; figures are medians, and `ratio_to_raw` is the median of the
+per-pair ratios, so a load spike on the shared machine hits both sides.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from armjax import envs
+from armjax.envs.base import vector_step
+from benchmarks.common import print_table, write_results
+
+
+def raw_batch_runner(env, num_envs: int, steps: int):
+    """A callable that steps the same prepared model `steps` times, MuJoCo C only."""
+    from mujoco import batch as mj_batch
+
+    model = env.physics.model if env.physics.name == "mujoco" else env.model
+    b = mj_batch.Batch(model, nsim=num_envs, nthread=0)
+    ctrl = b.bind("ctrl")
+    rng = np.random.default_rng(0)
+    lo, hi = model.actuator_ctrlrange.T
+    targets = rng.uniform(lo, hi, (steps, num_envs, model.nu))
+    n_sub = env.physics.n_substeps
+
+    def run():
+        for t in range(steps):
+            ctrl[:] = targets[t]
+            b.step(nstep=n_sub)
+
+    return run
+
+
+def env_runner(env, num_envs: int, steps: int):
+    """(compiled rollout callable, compile seconds) for the training path:
+    `vector_step` under `lax.scan`, random actions."""
+    max_resets = max(1, num_envs // 16)
+
+    def rollout(state, key):
+        def body(s, k):
+            a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0)
+            return vector_step(env, s, a, max_resets), None
+
+        state, _ = jax.lax.scan(body, state, jax.random.split(key, steps))
+        return state
+
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    t0 = time.perf_counter()
+    compiled = jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t0
+    box = {"state": state, "i": 0}
+
+    def run():
+        box["i"] += 1
+        box["state"] = jax.block_until_ready(compiled(box["state"], jax.random.PRNGKey(box["i"])))
+
+    run()  # warm-up
+    return run, compile_s
+
+
+def elapsed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="arm_reach", choices=envs.names())
+    p.add_argument("--backends", nargs="+", default=["mujoco"], choices=["mujoco", "mjx"])
+    p.add_argument("--envs", nargs="+", type=int, default=[256, 1024, 4096])
+    p.add_argument("--steps", type=int, default=100, help="control steps per timed rollout")
+    p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--tag", default=None, help="suffix of the results file (default: machine)")
+    args = p.parse_args()
+
+    rows = []
+    for backend in args.backends:
+        env = envs.make(args.env, physics=backend)
+        for n in args.envs:
+            raw = raw_batch_runner(env, n, args.steps)
+            run, compile_s = env_runner(env, n, args.steps)
+            # interleaved, so both see the same machine load; ratios per pair
+            t_raw, t_env = [], []
+            for _ in range(args.repeats):
+                t_raw.append(elapsed(raw))
+                t_env.append(elapsed(run))
+            work = n * args.steps
+            rows.append(
+                {
+                    "backend": backend,
+                    "num_envs": n,
+                    "env_steps_per_s": work / statistics.median(t_env),
+                    "raw_batch_steps_per_s": work / statistics.median(t_raw),
+                    "ratio_to_raw": statistics.median(r / e for r, e in zip(t_raw, t_env)),
+                    "compile_s": compile_s,
+                }
+            )
+            print_table(rows[-1:], header=len(rows) == 1)
+    write_results("env_throughput", rows, vars(args), tag=args.tag)
+
+
+if __name__ == "__main__":
+    main()
