@@ -1,0 +1,3 @@
+name: continuous
+options:
+  init_log_std: 0.0

@@ -1,0 +1,28 @@
+# python train.py env=arm_reach [group=option ...] [key=value ...]
+defaults:
+  - env: arm_reach
+  - ppo: arm_reach
+  - physics: auto
+  - action_space: continuous
+  - _self_
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
+
+seed: 0
+total_env_steps: 1.5e6
+run_name: null          # default: <env>-<date>-<time>
+runs_dir: runs
+resume: null            # runs/<name>: continue that run from its last checkpoint
+init_from: null         # runs/<name>: start from its parameters and normalizer
+chunk_iterations: 10    # PPO iterations per compiled host call
+checkpoint_every: 50    # iterations (rounded up to whole chunks)
+eval_episodes: 1000
+eval_seed: 12345
+video: false            # write runs/<name>/video.mp4 at the end
+compile_cache: ~/.cache/armjax/jax   # JAX persistent compilation cache; null: off
+progress: true
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null

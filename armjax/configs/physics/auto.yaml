@@ -1,0 +1,3 @@
+# mujoco on a CPU, mjx on a GPU/TPU
+backend: auto
+constraints: false

@@ -1,0 +1,3 @@
+# MuJoCo XLA, impl="jax", compiled with jit + vmap
+backend: mjx
+constraints: false

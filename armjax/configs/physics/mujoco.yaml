@@ -1,0 +1,3 @@
+# MuJoCo C (mujoco.batch.Batch on all cores) stepped from inside the compiled loop
+backend: mujoco
+constraints: false

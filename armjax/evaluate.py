@@ -1,0 +1,157 @@
+"""Evaluation: success, collision, final distance and length over parallel episodes.
+
+    python -m armjax.evaluate runs/<name> [episodes=1000] [--video out.mp4]
+
+Every environment plays exactly one episode (no auto-reset); its outcome is
+read when it first ends. Deterministic evaluation uses the policy's mode
+(mean action, argmax per head); stochastic evaluation samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from armjax.envs.base import Env, State
+
+
+def rollout_episodes(
+    env: Env,
+    act: Callable[[State, jax.Array], jax.Array],
+    key: jax.Array,
+    episodes: int,
+    *,
+    record: bool = False,
+) -> tuple[dict[str, jax.Array], Any]:
+    """Runs one episode in each of `episodes` envs; `act(states, key) -> env actions`.
+
+    Returns per-episode outcomes (success, collision, final distance, length,
+    return) and, with `record`, the (T, N) qpos/target trajectory for rendering.
+    """
+    k_reset, k_act = jax.random.split(key)
+    states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
+    horizon = env.config.episode_length
+    zeros = jnp.zeros(episodes)
+    outcome = {
+        "ended": jnp.zeros(episodes, bool),
+        "success": zeros,
+        "collision": zeros,
+        "final_distance": zeros,
+        "length": zeros,
+        "return": zeros,
+    }
+
+    def body(carry, k):
+        states, out = carry
+        nxt = jax.vmap(env.step_episode)(states, act(states, k))
+        first = (nxt.done > 0) & ~out["ended"]
+        live = ~out["ended"]
+        m = nxt.metrics
+        out = {
+            "ended": out["ended"] | first,
+            "success": jnp.where(first, m["success"], out["success"]),
+            "collision": jnp.where(first, m["collision"], out["collision"]),
+            "final_distance": jnp.where(first, m["distance"], out["final_distance"]),
+            "length": jnp.where(first, m["episode_length"], out["length"]),
+            "return": out["return"] + jnp.where(live, nxt.reward, 0.0),
+        }
+        # finished episodes are frozen where they ended
+        states = jax.tree.map(
+            lambda new, old: jnp.where(
+                live.reshape(live.shape + (1,) * (new.ndim - 1)), new, old
+            ),
+            nxt,
+            states,
+        )
+        trace = (states.physics.qpos, states.info["target"]) if record else None
+        return (states, out), trace
+
+    (states, out), trace = jax.lax.scan(body, (states, outcome), jax.random.split(k_act, horizon))
+    if record:
+        obstacles = states.info.get("obstacles")
+        trace = {"qpos": trace[0], "target": trace[1], "obstacles": obstacles}
+    return out, trace
+
+
+def summarize(out: dict[str, jax.Array]) -> dict[str, float]:
+    out = jax.device_get(out)
+    d = np.asarray(out["final_distance"])
+    return {
+        "episodes": int(len(d)),
+        "success_rate": float(np.mean(out["success"])),
+        "collision_rate": float(np.mean(out["collision"])),
+        "final_distance_mean": float(np.mean(d)),
+        "final_distance_p95": float(np.percentile(d, 95)),
+        "episode_length_mean": float(np.mean(out["length"])),
+        "return_mean": float(np.mean(out["return"])),
+    }
+
+
+def make_actor(trainer, space, env, params, obs_stats, deterministic: bool):
+    """The `act(states, key)` callable of a trained policy."""
+
+    def act(states: State, key: jax.Array) -> jax.Array:
+        raw = trainer.policy(params, obs_stats, states.obs, None if deterministic else key)
+        return space.decode(raw, env, states)
+
+    return act
+
+
+def evaluate(
+    env: Env, space, trainer, params, obs_stats, key: jax.Array, episodes: int = 1000
+) -> dict[str, dict[str, float]]:
+    """`{"deterministic": {...}, "stochastic": {...}}` over `episodes` each."""
+    result = {}
+    for name, det in (("deterministic", True), ("stochastic", False)):
+        act = make_actor(trainer, space, env, params, obs_stats, det)
+        run = jax.jit(lambda k: rollout_episodes(env, act, k, episodes)[0])
+        result[name] = summarize(run(key))
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m armjax.evaluate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("overrides", nargs="*", help="episodes=N seed=S")
+    p.add_argument("--video", type=Path, default=None, help="write an mp4 of deterministic rollouts")
+    p.add_argument("--video-episodes", type=int, default=4)
+    args = p.parse_args(argv)
+
+    opts = {"episodes": 1000, "seed": 12345}
+    for item in args.overrides:
+        k, _, v = item.partition("=")
+        if k not in opts or not v:
+            p.error(f"bad argument {item!r}; valid: " + ", ".join(f"{k}=N" for k in opts))
+        try:
+            opts[k] = int(float(v))
+        except ValueError:
+            p.error(f"{k} must be a number, got {v!r}")
+
+    from armjax.run import load_run
+
+    try:
+        run = load_run(args.run_dir)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    result = evaluate(run.env, run.space, run.trainer, run.params, run.obs_stats,
+                      jax.random.PRNGKey(opts["seed"]), opts["episodes"])
+    print(json.dumps(result, indent=2))
+    if args.video:
+        from armjax.render import render_policy_video
+
+        render_policy_video(run, args.video, episodes=args.video_episodes, seed=opts["seed"])
+        print(f"wrote {args.video}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

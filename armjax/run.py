@@ -1,0 +1,285 @@
+"""The host side of a training run: build from config, loop, log, checkpoint, evaluate.
+
+Everything here sits outside the compiled core. It calls the jitted
+`trainer.iterate(state, chunk)` repeatedly and does the I/O between calls:
+metrics to JSONL and TensorBoard, a progress bar, Orbax checkpoints, and the
+final evaluation. A run directory holds everything needed to resume or
+evaluate it:
+
+    runs/<name>/config.yaml  metrics.jsonl  tb/  checkpoints/  eval.json  [video.mp4]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import numpy as np
+import yaml
+
+from armjax import checkpoint, envs, spaces
+from armjax.envs.base import Env
+from armjax.ppo import PPOConfig, Trainer, TrainState, make_train
+from armjax.spaces.base import ActionSpace
+
+
+class Run(NamedTuple):
+    config: dict
+    env: Env
+    space: ActionSpace
+    trainer: Trainer
+    state: TrainState | None
+    params: Any
+    obs_stats: Any
+    directory: Path | None
+
+
+def _plain(cfg: Any) -> dict:
+    """A Hydra/OmegaConf config (or a dict) as plain Python containers."""
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            return OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return json.loads(json.dumps(cfg))
+
+
+def ppo_config(cfg: dict) -> PPOConfig:
+    fields = {f.name for f in dataclasses.fields(PPOConfig)}
+    opts = dict(cfg["ppo"])
+    bad = sorted(set(opts) - fields)
+    if bad:
+        raise ValueError(f"unknown ppo option(s) {bad}; valid: {', '.join(sorted(fields))}")
+    opts["hidden"] = tuple(opts.get("hidden", PPOConfig.hidden))
+    opts["total_env_steps"] = int(float(cfg["total_env_steps"]))
+    return PPOConfig(**opts)
+
+
+def build(cfg: Any) -> tuple[Env, ActionSpace, Trainer]:
+    """Environment, action space and compiled-core trainer described by `cfg`."""
+    cfg = _plain(cfg)
+    env_opts = dict(cfg["env"])
+    name = env_opts.pop("name")
+    physics = cfg.get("physics", {"backend": "auto"})
+    env = envs.make(name, physics=physics["backend"], constraints=physics.get("constraints", False), **env_opts)
+    space_cfg = cfg.get("action_space", {"name": "continuous"})
+    space = spaces.make(space_cfg["name"], env, **(space_cfg.get("options") or {}))
+    return env, space, make_train(env, space, ppo_config(cfg))
+
+
+def enable_compile_cache(path: str | None) -> None:
+    if not path:
+        return
+    path = os.path.expanduser(path)
+    Path(path).mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+class MetricsLog:
+    """metrics.jsonl (one line per PPO iteration) plus TensorBoard scalars."""
+
+    def __init__(self, directory: Path, resume_iteration: int | None = None):
+        self.path = directory / "metrics.jsonl"
+        if resume_iteration is not None and self.path.exists():
+            # lines past the checkpoint were lost with the killed run; drop them
+            keep = [
+                line
+                for line in self.path.read_text().splitlines()
+                if line.strip() and json.loads(line)["iteration"] <= resume_iteration
+            ]
+            self.path.write_text("".join(k + "\n" for k in keep))
+        self._file = self.path.open("a")
+        try:
+            from tensorboardX import SummaryWriter
+
+            self._tb = SummaryWriter(str(directory / "tb"))
+        except ImportError:  # pragma: no cover
+            self._tb = None
+
+    def write(self, rows: list[dict]) -> None:
+        for row in rows:
+            self._file.write(json.dumps(row) + "\n")
+            if self._tb is not None:
+                for k, v in row.items():
+                    if k not in ("iteration", "env_steps"):
+                        self._tb.add_scalar(k, v, int(row["env_steps"]))
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def _rows(metrics: dict, start_iteration: int, wall: float) -> list[dict]:
+    m = {k: np.asarray(v) for k, v in jax.device_get(metrics).items()}
+    n = len(m["env_steps"])
+    return [
+        {"iteration": start_iteration + i + 1, "wall_s": round(wall, 3), **{k: float(v[i]) for k, v in m.items()}}
+        for i in range(n)
+    ]
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, unit="step", unit_scale=True, dynamic_ncols=True,
+                desc="train", smoothing=0.3)
+
+
+def train(cfg: Any) -> dict:
+    """Runs (or resumes) a training run; returns its summary."""
+    cfg = _plain(cfg)
+    resume_dir = Path(cfg["resume"]) if cfg.get("resume") else None
+    if resume_dir is not None:
+        if not (resume_dir / "config.yaml").exists():
+            raise FileNotFoundError(f"resume={resume_dir}: no config.yaml there (not a run directory)")
+        # the saved config defines the run, so a resumed run is the same run
+        cfg = yaml.safe_load((resume_dir / "config.yaml").read_text())
+        run_dir = resume_dir
+    else:
+        name = cfg.get("run_name") or f"{cfg['env']['name']}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+        run_dir = Path(cfg["runs_dir"]) / name
+        if (run_dir / "checkpoints").exists():
+            raise FileExistsError(f"{run_dir} already holds a run; use resume={run_dir} or another run_name")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cfg["run_name"] = name
+        (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+
+    enable_compile_cache(cfg.get("compile_cache"))
+    env, space, trainer = build(cfg)
+    pc = trainer.config
+    chunk = max(1, min(int(cfg["chunk_iterations"]), pc.num_iterations))
+    total_iters = math.ceil(pc.num_iterations / chunk) * chunk
+    ckpt_every = max(chunk, math.ceil(int(cfg["checkpoint_every"]) / chunk) * chunk)
+
+    key = jax.random.PRNGKey(int(cfg["seed"]))
+    init = jax.jit(trainer.init)
+    state = init(key)
+    mngr = checkpoint.manager(run_dir / "checkpoints")
+    resumed_at = None
+    if resume_dir is not None and mngr.latest_step() is not None:
+        state = checkpoint.restore(mngr, state)
+        resumed_at = int(state.iteration)
+    elif cfg.get("init_from"):
+        state = warm_start(state, Path(cfg["init_from"]))
+
+    t0 = time.perf_counter()
+    iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0).lower(state, chunk).compile()
+    compile_s = time.perf_counter() - t0
+
+    log = MetricsLog(run_dir, resumed_at)
+    start_iter = int(state.iteration)
+    bar = _progress(total_iters * pc.steps_per_iteration, start_iter * pc.steps_per_iteration, cfg.get("progress", True))
+    train_s = 0.0
+    last: dict = {}
+    it = start_iter
+    try:
+        while it < total_iters:
+            t = time.perf_counter()
+            state, metrics = iterate(state)
+            rows = _rows(metrics, it, 0.0)
+            train_s += time.perf_counter() - t
+            for r in rows:
+                r["wall_s"] = round(train_s, 3)
+            it += chunk
+            log.write(rows)
+            last = rows[-1]
+            if bar is not None:
+                bar.update(chunk * pc.steps_per_iteration)
+                bar.set_postfix(sps=f"{chunk * pc.steps_per_iteration / (time.perf_counter() - t):,.0f}",
+                                ret=f"{last['episode_return']:.2f}", succ=f"{last['success_rate']:.3f}")
+            if it % ckpt_every == 0 or it >= total_iters:
+                checkpoint.save(mngr, it, state)
+    finally:
+        if bar is not None:
+            bar.close()
+        log.close()
+
+    from armjax.evaluate import evaluate
+
+    t = time.perf_counter()
+    result = evaluate(env, space, trainer, state.params, state.obs_stats,
+                      jax.random.PRNGKey(int(cfg["eval_seed"])), int(cfg["eval_episodes"]))
+    eval_s = time.perf_counter() - t
+    (run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+    if cfg.get("video"):
+        from armjax.render import render_policy_video
+
+        run = Run(cfg, env, space, trainer, state, state.params, state.obs_stats, run_dir)
+        render_policy_video(run, run_dir / "video.mp4")
+
+    summary = {
+        "run_dir": str(run_dir),
+        "env": cfg["env"]["name"],
+        "physics": env.physics.name,
+        "action_space": space.name,
+        "num_envs": pc.num_envs,
+        "iterations": it,
+        "env_steps": int(state.env_steps),
+        "compile_s": round(compile_s, 2),
+        "train_s": round(train_s, 2),
+        "env_steps_per_s": round((it - start_iter) * pc.steps_per_iteration / max(train_s, 1e-9)),
+        "eval_s": round(eval_s, 2),
+        "resumed_at_iteration": resumed_at,
+        "final_training_success": last.get("success_rate"),
+        "eval": result,
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def warm_start(state: TrainState, source: Path) -> TrainState:
+    """`state` with the parameters and observation normalizer of run `source`."""
+    if not (source / "checkpoints").exists():
+        raise FileNotFoundError(f"init_from={source}: no checkpoints there")
+    mngr = checkpoint.manager(source / "checkpoints")
+    restored = mngr.restore(mngr.latest_step(), args=checkpoint.ocp.args.StandardRestore())
+    from flax import serialization
+
+    params = serialization.from_state_dict(state.params, restored["params"])
+    obs_stats = serialization.from_state_dict(state.obs_stats, restored["obs_stats"])
+    return state.replace(params=params, obs_stats=obs_stats)
+
+
+def load_run(run_dir: Path) -> Run:
+    """A finished or running run's environment, policy and latest checkpoint."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").exists():
+        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml)")
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    env, space, trainer = build(cfg)
+    template = jax.jit(trainer.init)(jax.random.PRNGKey(int(cfg["seed"])))
+    state = checkpoint.restore(checkpoint.manager(run_dir / "checkpoints"), template)
+    return Run(cfg, env, space, trainer, state, state.params, state.obs_stats, run_dir)
+
+
+def print_summary(s: dict) -> None:
+    det, sto = s["eval"]["deterministic"], s["eval"]["stochastic"]
+    lines = [
+        f"run           {s['run_dir']}",
+        f"task          {s['env']}  physics={s['physics']}  action_space={s['action_space']}  envs={s['num_envs']}",
+        f"env steps     {s['env_steps']:,} in {s['iterations']} iterations"
+        + (f" (resumed at {s['resumed_at_iteration']})" if s["resumed_at_iteration"] is not None else ""),
+        f"time          compile {s['compile_s']:.1f} s   train {s['train_s']:.1f} s   eval {s['eval_s']:.1f} s",
+        f"throughput    {s['env_steps_per_s']:,} env steps/s (rollout + update)",
+        f"eval ({det['episodes']} episodes)   success    collision   final dist mean / p95   length",
+        f"  deterministic   {det['success_rate']:7.1%}    {det['collision_rate']:7.1%}    "
+        f"{det['final_distance_mean'] * 100:6.2f} / {det['final_distance_p95'] * 100:5.2f} cm    {det['episode_length_mean']:5.1f}",
+        f"  stochastic      {sto['success_rate']:7.1%}    {sto['collision_rate']:7.1%}    "
+        f"{sto['final_distance_mean'] * 100:6.2f} / {sto['final_distance_p95'] * 100:5.2f} cm    {sto['episode_length_mean']:5.1f}",
+    ]
+    print("\n".join(lines))
