@@ -1,0 +1,96 @@
+"""Offscreen rendering of arm rollouts with MuJoCo's renderer.
+
+Headless by default: `import armjax` sets `MUJOCO_GL=egl` unless it is set.
+The target marker and the obstacles are placed from the episode's task state,
+so a frame shows exactly what the policy saw.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+import mujoco
+import numpy as np
+
+from armjax.envs.reach import SLOT_COUNT
+
+
+def _quat_z_to(direction: np.ndarray) -> np.ndarray:
+    """A quaternion turning +z onto `direction`."""
+    quat = np.zeros(4)
+    n = np.linalg.norm(direction)
+    if n < 1e-9:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    mujoco.mju_quatZ2Vec(quat, direction / n)
+    return quat
+
+
+class SceneRenderer:
+    """Renders frames of the reach scene for given joint angles, target and obstacles."""
+
+    def __init__(self, model: mujoco.MjModel, width: int = 480, height: int = 360, camera: str = "front"):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.renderer = mujoco.Renderer(model, height, width)
+        self.camera = camera
+        self._target = model.body("target").mocapid[0]
+        self._slots = [model.body(f"obstacle_{i}").mocapid[0] for i in range(SLOT_COUNT)]
+        self._sphere = [model.geom(f"obstacle_{i}_sphere").id for i in range(SLOT_COUNT)]
+        self._capsule = [model.geom(f"obstacle_{i}_capsule").id for i in range(SLOT_COUNT)]
+
+    def set_task(self, target: np.ndarray, obstacles: dict | None) -> None:
+        m, d = self.model, self.data
+        d.mocap_pos[self._target] = target
+        for i in range(SLOT_COUNT):
+            active = obstacles is not None and bool(obstacles["active"][i])
+            d.mocap_pos[self._slots[i]] = obstacles["center"][i] if active else (0.0, 0.0, -10.0)
+            if not active:
+                continue
+            half = np.asarray(obstacles["half_axis"][i])
+            length = float(np.linalg.norm(half))
+            capsule = length > 1e-6
+            r = float(obstacles["radius"][i])
+            m.geom_rgba[self._sphere[i], 3] = 0.0 if capsule else 0.6
+            m.geom_rgba[self._capsule[i], 3] = 0.6 if capsule else 0.0
+            m.geom_size[self._sphere[i], 0] = r
+            m.geom_size[self._capsule[i], :2] = (r, max(length, 1e-6))
+            d.mocap_quat[self._slots[i]] = _quat_z_to(half)
+
+    def frame(self, qpos: np.ndarray) -> np.ndarray:
+        self.data.qpos[:] = qpos
+        mujoco.mj_forward(self.model, self.data)
+        self.renderer.update_scene(self.data, camera=self.camera)
+        return self.renderer.render()
+
+
+def render_policy_video(run: Any, path: Path, episodes: int = 4, seed: int = 0, fps: int | None = None) -> Path:
+    """Deterministic rollouts of a trained run (`armjax.run.Run`) to an mp4."""
+    from armjax.evaluate import make_actor, rollout_episodes
+
+    env = run.env
+    act = make_actor(run.trainer, run.space, env, run.params, run.obs_stats, deterministic=True)
+    out, trace = jax.jit(lambda k: rollout_episodes(env, act, k, episodes, record=True))(jax.random.PRNGKey(seed))
+    trace = jax.device_get(trace)
+    out = jax.device_get(out)
+    renderer = SceneRenderer(env.model)
+    frames = []
+    for e in range(episodes):
+        obstacles = None if trace["obstacles"] is None else {k: v[e] for k, v in trace["obstacles"].items()}
+        renderer.set_task(trace["target"][0, e], obstacles)
+        steps = int(out["length"][e])
+        for t in range(steps):
+            frames.append(renderer.frame(trace["qpos"][t, e]))
+        frames.extend([frames[-1]] * 10)  # hold the final pose briefly
+    write_video(path, frames, fps or int(round(1.0 / env.config.ctrl_dt)))
+    return Path(path)
+
+
+def write_video(path: Path, frames: list[np.ndarray], fps: int) -> None:
+    import imageio.v2 as imageio
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:
+        for f in frames:
+            w.append_data(f)
