@@ -375,7 +375,7 @@ def _sample_configs(ranges: np.ndarray, n: int, seed: int, home: np.ndarray) -> 
 def _design_gains(model: mujoco.MjModel, site_id: int, qs: np.ndarray,
                   base_armature: np.ndarray, effort: np.ndarray, velocity: np.ndarray,
                   urdf_damping: list[float | None], ee_budget: float,
-                  timestep: float, sat_angle: float = 0.05,
+                  timestep: float, control_period: float = 0.02, sat_angle: float = 0.05,
                   max_omega_dt: float = 1.0) -> _Gains:
     n = model.nv
     data = mujoco.MjData(model)
@@ -432,7 +432,18 @@ def _design_gains(model: mujoco.MjModel, site_id: int, qs: np.ndarray,
             damping.append(_round_sig(effort[i] / velocity[i]))
         else:
             damping.append(_round_sig(0.1 * effort[i]))
-    force = [_round_sig(max(e, 2.0 * t)) for e, t in zip(effort, tau_max)]
+    # The force limit must not bind while the servo tracks a target moving at
+    # the velocity limit (what the joint-increment actions command): at the
+    # limit MuJoCo C drops a clamped actuator's velocity derivative from
+    # implicitfast and MJX keeps it, so saturated servos would make the two
+    # backends integrate differently. Hence room for the servo and joint
+    # damping at rated speed, a full control period's target step, and twice
+    # the worst gravity load; never less than the URDF rating.
+    force = [
+        _round_sig(max(e, 1.5 * (kv[i] + damping[i]) * velocity[i]
+                       + 2.0 * kp[i] * velocity[i] * control_period + 2.0 * tau_max[i]))
+        for i, e in enumerate(effort)
+    ]
     return _Gains(list(kp), list(kv), list(armature), damping, force,
                   [float(t) for t in tau_max])
 

@@ -49,12 +49,12 @@
   </worldbody>
 
   <actuator>
-    <general name="joint1" joint="joint1" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-150 150" input="pos" biastype="affine" gainprm="3000" biasprm="0 -3000 -160"/>
-    <general name="joint2" joint="joint2" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-150 150" input="pos" biastype="affine" gainprm="40800" biasprm="0 -40800 -602"/>
-    <general name="joint3" joint="joint3" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-150 150" input="pos" biastype="affine" gainprm="16900" biasprm="0 -16900 -185"/>
-    <general name="joint4" joint="joint4" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-28 28" input="pos" biastype="affine" gainprm="2830" biasprm="0 -2830 -23.3"/>
-    <general name="joint5" joint="joint5" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-28 28" input="pos" biastype="affine" gainprm="1410" biasprm="0 -1410 -13.2"/>
-    <general name="joint6" joint="joint6" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-28 28" input="pos" biastype="affine" gainprm="560" biasprm="0 -560 -7.94"/>
+    <general name="joint1" joint="joint1" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-1360 1360" input="pos" biastype="affine" gainprm="3000" biasprm="0 -3000 -160"/>
+    <general name="joint2" joint="joint2" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-8250 8250" input="pos" biastype="affine" gainprm="40800" biasprm="0 -40800 -602"/>
+    <general name="joint3" joint="joint3" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-3240 3240" input="pos" biastype="affine" gainprm="16900" biasprm="0 -16900 -185"/>
+    <general name="joint4" joint="joint4" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-430 430" input="pos" biastype="affine" gainprm="2830" biasprm="0 -2830 -23.3"/>
+    <general name="joint5" joint="joint5" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-241 241" input="pos" biastype="affine" gainprm="1410" biasprm="0 -1410 -13.2"/>
+    <general name="joint6" joint="joint6" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-132 132" input="pos" biastype="affine" gainprm="560" biasprm="0 -560 -7.94"/>
   </actuator>
 
   <keyframe>

@@ -165,14 +165,32 @@ def test_step_responses_converge(arm) -> None:
     for _ in range(4):
         target = rng.uniform(0.5 * lo, 0.5 * hi)
         data.ctrl[:] = target
-        vmax = 0.0
         for _ in range(750):  # 3 s
             mujoco.mj_step(model, data)
-            vmax = max(vmax, float(np.abs(data.qvel).max()))
         assert np.isfinite(data.qpos).all()
-        assert vmax < 10.0  # damping keeps a saturated servo near rated speed
         np.testing.assert_allclose(data.qpos, target, atol=5e-3)
         assert np.abs(data.qvel).max() < 1e-3
+
+
+def test_velocity_limited_targets_never_saturate(arm) -> None:
+    """Targets moved by at most velocity limit × control period per 0.02 s
+    (what the environment's actions do) are tracked without hitting the force
+    limits, where MuJoCo C and MJX would integrate differently."""
+    _, model = arm
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    step = 0.02 * np.array([3.14, 3.14, 3.14, 2.6, 2.6, 2.6])[: model.nu]
+    rng = np.random.default_rng(0)
+    limit = model.actuator_forcerange[:, 1]
+    worst = 0.0
+    for t in range(1000):
+        a = rng.uniform(-1, 1, model.nu) if t < 500 else np.sign(np.sin(t / 7 + np.arange(model.nu)))
+        data.ctrl[:] = np.clip(data.ctrl + a * step, 0.9 * model.jnt_range[:, 0], 0.9 * model.jnt_range[:, 1])
+        for _ in range(5):
+            mujoco.mj_step(model, data)
+            worst = max(worst, float(np.max(np.abs(data.actuator_force) / limit)))
+    assert np.isfinite(data.qpos).all()
+    assert worst < 0.9
 
 
 # ------------------------------------------------------------------ capsules
