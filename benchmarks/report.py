@@ -1,0 +1,207 @@
+"""Collects benchmarks/results/*.json into REPORT.md (tables) and PNG plots.
+
+    python benchmarks/report.py            # writes benchmarks/results/REPORT.md and *.png
+
+Every number and curve comes from a results file written by a benchmark
+script; the report adds nothing by hand. Missing or unreadable files are
+skipped (and listed), missing fields print as "–".
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).resolve().parent / "results"
+EXCLUDE = ("*-test.json", "*-smoke.json")
+THROUGHPUT_PREFIXES = ("env_throughput", "train_throughput")
+COMPARE_PREFIX = "compare_"
+
+
+def load(results: Path, exclude: tuple[str, ...]) -> tuple[dict[str, dict], list[str]]:
+    docs, skipped = {}, []
+    for path in sorted(results.glob("*.json")):
+        if any(fnmatch.fnmatch(path.name, pat) for pat in exclude):
+            continue
+        try:
+            doc = json.loads(path.read_text())
+            if not isinstance(doc.get("rows"), list):
+                raise ValueError("no rows")
+        except (OSError, ValueError) as e:
+            skipped.append(f"{path.name} ({e})")
+            continue
+        docs[path.stem] = doc
+    return docs, skipped
+
+
+def fmt(v: Any) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, (int, float)):
+        if v == 0:
+            return "0"
+        if abs(v) >= 1000:
+            return f"{v:,.0f}"
+        if abs(v) >= 10:
+            return f"{v:.1f}"
+        return f"{v:.3g}"
+    return str(v).replace("|", "/")
+
+
+def table(rows: list[dict], columns: list[str]) -> list[str]:
+    cols = [c for c in columns if any(c in r for r in rows)]
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out += ["| " + " | ".join(fmt(r.get(c)) for c in cols) + " |" for r in rows]
+    return out
+
+
+def machine_line(doc: dict) -> str:
+    m, v = doc.get("machine", {}), doc.get("versions", {})
+    vers = ", ".join(f"{k} {v[k]}" for k in sorted(v))
+    load = doc.get("load_average")
+    load_s = f"; load avg before/after {load.get('before')}/{load.get('after')}" if isinstance(load, dict) else ""
+    return (
+        f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores, JAX backend {m.get('jax_backend', '?')} "
+        f"({m.get('device', '?')}); {doc.get('date', '?')}{load_s}. Versions: {vers}."
+    )
+
+
+def throughput_series(docs: dict[str, dict]) -> dict[str, list[tuple[int, float]]]:
+    series: dict[str, list[tuple[int, float]]] = {}
+    for name, doc in docs.items():
+        if not name.startswith(THROUGHPUT_PREFIXES):
+            continue
+        tag = name.split("-", 1)[1] if "-" in name else name
+        kind = name.split("-", 1)[0]
+        for r in doc["rows"]:
+            n, sps = r.get("num_envs"), r.get("env_steps_per_s")
+            if n is None or sps is None:
+                continue
+            backend = r.get("backend") or r.get("physics") or "?"
+            series.setdefault(f"{kind} {backend} ({tag})", []).append((n, sps))
+            if r.get("raw_batch_steps_per_s"):
+                series.setdefault(f"raw mujoco.batch ({tag})", []).append((n, r["raw_batch_steps_per_s"]))
+    return {k: sorted(set(v)) for k, v in series.items()}
+
+
+def plot_throughput(series: dict, out: Path) -> bool:
+    if not series:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, pts in sorted(series.items()):
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=label)
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("number of envs")
+    ax.set_ylabel("env steps / s")
+    ax.set_title("Throughput vs number of envs")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def plot_curves(name: str, doc: dict, out: Path) -> bool:
+    curves = doc.get("curves") or {}
+    curves = {k: v for k, v in curves.items() if v}
+    if not curves:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    target = (doc.get("config") or {}).get("target")
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, pts in sorted(curves.items()):
+        ax.plot([p[0] for p in pts], [p[2] for p in pts], "-", label=label)
+    if target:
+        ax.axhline(target, color="gray", ls="--", lw=0.8, label=f"target {target}")
+    ax.set_xscale("log")
+    ax.set_xlabel("wall-clock s (compilation included)")
+    ax.set_ylabel("training success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(f"{name}: success vs wall-clock")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return True
+
+
+COMPARE_COLS = [
+    "trainer", "physics", "num_envs", "env_steps_per_s", "env_steps_per_s_incl_compile", "compile_s",
+    "first_step_s", "time_to_98_s", "steps_to_98", "env_steps", "wall_s", "max_success", "notes",
+]
+THROUGHPUT_COLS = ["backend", "physics", "num_envs", "env_steps_per_s", "raw_batch_steps_per_s", "ratio_to_raw", "compile_s"]
+
+
+def build(results: Path, exclude: tuple[str, ...]) -> Path:
+    docs, skipped = load(results, exclude)
+    lines = [
+        "# armjax benchmark report",
+        "",
+        "Generated by `python benchmarks/report.py` from `benchmarks/results/*.json`; "
+        "every figure below is copied from those files.",
+        "",
+    ]
+    compares = {k: v for k, v in docs.items() if k.startswith(COMPARE_PREFIX)}
+    if compares:
+        lines += ["## Trainer comparisons", ""]
+        lines += [
+            "`env_steps_per_s`: training throughput with compilation excluded; "
+            "`time_to_98_s`: wall-clock from start (compilation included) to the first logged "
+            "training success ≥ 0.98 (– = not reached within the budget). Ratio rows: steps/s "
+            "armjax ÷ other, time other ÷ armjax.",
+            "",
+        ]
+    for name, doc in compares.items():
+        lines += [f"### {name}", "", machine_line(doc), ""]
+        lines += table(doc["rows"], COMPARE_COLS) + [""]
+        png = results / f"{name}-success.png"
+        if plot_curves(name, doc, png):
+            lines += [f"![{name} success vs wall-clock]({png.name})", ""]
+    thr = {k: v for k, v in docs.items() if k.startswith(THROUGHPUT_PREFIXES)}
+    if thr:
+        lines += ["## Throughput", ""]
+        if plot_throughput(throughput_series(thr), results / "throughput.png"):
+            lines += ["![throughput vs number of envs](throughput.png)", ""]
+    for name, doc in thr.items():
+        lines += [f"### {name}", "", machine_line(doc), ""]
+        lines += table(doc["rows"], THROUGHPUT_COLS) + [""]
+    if not docs:
+        lines += ["No results files found.", ""]
+    if skipped:
+        lines += ["Skipped: " + ", ".join(skipped), ""]
+    out = results / "REPORT.md"
+    out.write_text("\n".join(lines))
+    print(f"wrote {out}")
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--results", type=Path, default=RESULTS)
+    p.add_argument("--exclude", nargs="*", default=list(EXCLUDE), help="file-name patterns to leave out")
+    args = p.parse_args()
+    if not args.results.is_dir():
+        sys.exit(f"no results folder {args.results}")
+    build(args.results, tuple(args.exclude))
+
+
+if __name__ == "__main__":
+    main()
