@@ -72,7 +72,10 @@ def _swap_in(state: State, fresh: State, ended: jax.Array, key: jax.Array) -> St
         mask = ended.reshape(ended.shape + (1,) * (old.ndim - ended.ndim))
         return jnp.where(mask, new, old)
 
-    info = {k: pick(fresh.info[k], v) if k in fresh.info else v for k, v in state.info.items()}
+    info = {
+        k: jax.tree.map(pick, fresh.info[k], v) if k in fresh.info else v
+        for k, v in state.info.items()
+    }
     info["final_obs"] = state.obs
     # an env's key advances only when it starts an episode, so the batched
     # path below needs to split keys for the resetting envs alone

@@ -65,6 +65,7 @@ class ReachConfig:
     # candidates drawn per reset; the first valid one is used (≈77% of
     # "home" targets are valid, so 8 candidates fail about once in 10^5)
     sample_candidates: int = 8
+    obstacle_candidates: int = 16
 
 
 TARGET_REGIONS = ("home", "full")
@@ -145,21 +146,13 @@ class ArmReach(Env):
         low = jnp.minimum(caps.a[:, 2], caps.b[:, 2]) - caps.radius - self.config.table_height
         return jnp.min(jnp.where(self._table_checked, low, jnp.inf))
 
-    @staticmethod
-    def _obstacle_clearance(caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
-        """Clearance (n_capsules, slots) between link capsules and obstacles."""
-        a = obstacles["center"] - obstacles["half_axis"]
-        b = obstacles["center"] + obstacles["half_axis"]
-        d = geometry.segment_segment_distance(
-            caps.a[:, None], caps.b[:, None], a[None], b[None]
-        )
-        gap = d - caps.radius[:, None] - obstacles["radius"][None]
-        return jnp.where(obstacles["active"][None], gap, jnp.inf)
+    def _slot_clearance(self, caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
+        """Clearance (slots,) between the arm and each obstacle; inf for empty slots."""
+        return jnp.where(obstacles["active"], self._obstacle_gap(caps, obstacles), jnp.inf)
 
     def clearance(self, qpos: jax.Array, obstacles: dict) -> jax.Array:
         """The arm's smallest distance to any active obstacle (m); inf if none."""
-        caps = self.chain.capsules(qpos)
-        return jnp.min(self._obstacle_clearance(caps, obstacles))
+        return jnp.min(self._slot_clearance(self.chain.capsules(qpos), obstacles))
 
     # -------------------------------------------------------------- sampling
     def _sample_joint_targets(self, key: jax.Array, n: int) -> jax.Array:
@@ -185,11 +178,14 @@ class ArmReach(Env):
     ) -> dict:
         """Obstacles near the start→target line, clear of start and goal poses."""
         c = self.config
-        c_k = c.sample_candidates
+        c_k = c.obstacle_candidates
         keys = jax.random.split(key, 7)
         shape = (c_k, SLOT_COUNT)
         t = jax.random.uniform(keys[0], shape, minval=c.obstacle_path_span[0], maxval=c.obstacle_path_span[1])
-        offset = jax.random.normal(keys[1], shape + (3,)) * c.obstacle_path_offset
+        # later candidates stray further from the path, so short paths (where
+        # the arm itself is near the line) still find room for an obstacle
+        spread = jnp.linspace(1.0, 3.0, c_k)[:, None, None]
+        offset = jax.random.normal(keys[1], shape + (3,)) * c.obstacle_path_offset * spread
         center = ee0 + t[..., None] * (target - ee0) + offset
         radius = jax.random.uniform(keys[2], shape, minval=c.obstacle_radius[0], maxval=c.obstacle_radius[1])
         direction = jax.random.normal(keys[3], shape + (3,))
@@ -203,20 +199,30 @@ class ArmReach(Env):
 
         caps_start = self.chain.capsules(start)
         caps_goal = self.chain.capsules(goal_q)
-
-        def ok(obs: dict) -> jax.Array:
-            free_start = self._obstacle_clearance(caps_start, obs) > c.obstacle_margin
-            free_goal = self._obstacle_clearance(caps_goal, obs) > c.obstacle_margin
-            above = (obs["center"][:, 2] - jnp.abs(obs["half_axis"][:, 2]) - obs["radius"]) > c.table_height
-            return jnp.all((free_start.all(0) & free_goal.all(0) & above) | ~obs["active"])
-
-        valid = jax.vmap(ok)(cand)
-        chosen = _first_valid(valid, cand)
-        # if no candidate set was valid, drop the obstacles rather than start in collision
-        keep = valid.any()
-        chosen["active"] = chosen["active"] & keep
+        # validity per (candidate, slot): clear of the arm at start and goal, above the table
+        free_start = self._obstacle_gap(caps_start, cand) > c.obstacle_margin
+        free_goal = self._obstacle_gap(caps_goal, cand) > c.obstacle_margin
+        low = cand["center"][..., 2] - jnp.abs(cand["half_axis"][..., 2]) - cand["radius"]
+        valid = free_start & free_goal & (low > c.table_height)
+        # each slot takes its first valid candidate; a slot with none stays empty
+        first = jnp.argmax(valid, axis=0)
+        chosen = jax.tree.map(lambda x: x[first, jnp.arange(SLOT_COUNT)], cand)
+        chosen["active"] = chosen["active"] & valid.any(axis=0)
         chosen["center"] = jnp.where(chosen["active"][:, None], chosen["center"], _FAR)
         return chosen
+
+    def _obstacle_gap(self, caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
+        """Clearance between every obstacle in `obstacles` (any leading shape) and the arm."""
+        a = obstacles["center"] - obstacles["half_axis"]
+        b = obstacles["center"] + obstacles["half_axis"]
+        d = geometry.segment_segment_distance(
+            caps.a.reshape((-1,) + (1,) * (a.ndim - 1) + (3,)),
+            caps.b.reshape((-1,) + (1,) * (a.ndim - 1) + (3,)),
+            a[None],
+            b[None],
+        )
+        gap = d - caps.radius.reshape((-1,) + (1,) * (a.ndim - 1)) - obstacles["radius"][None]
+        return gap.min(axis=0)
 
     # ------------------------------------------------------------------- API
     def reset(self, key: jax.Array) -> State:
@@ -275,8 +281,7 @@ class ArmReach(Env):
         geo = {"ee": ee, "dist": dist, "table": self._table_clearance(caps)}
         if self.has_obstacles:
             obstacles = info["obstacles"]
-            gaps = self._obstacle_clearance(caps, obstacles)
-            per_slot = jnp.min(gaps, axis=0)
+            per_slot = self._slot_clearance(caps, obstacles)
             nearest = jnp.argmin(per_slot)
             clearance = per_slot[nearest]
             active = obstacles["active"][:, None]
