@@ -32,7 +32,8 @@ class RunningStats:
         n = jnp.asarray(x.shape[0], jnp.float32)
         total = x.sum(0)
         if axis_name is not None:
-            n, total = jax.lax.psum((n, total), axis_name)
+            n = jax.lax.psum(n, axis_name)
+            total = jax.lax.psum(total, axis_name)
         batch_mean = total / n
         sq = jnp.square(x - batch_mean).sum(0)
         if axis_name is not None:
