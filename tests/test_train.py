@@ -1,0 +1,127 @@
+"""train.py end to end: run directory, resume after SIGKILL, errors, evaluation."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import pytest
+import yaml
+
+from armjax import checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = [
+    "ppo.num_envs=64",
+    "ppo.rollout_length=8",
+    "ppo.num_minibatches=2",
+    "ppo.num_epochs=1",
+    "ppo.hidden=[32,32]",
+    "chunk_iterations=2",
+    "checkpoint_every=2",
+    "eval_episodes=16",
+    "compile_cache=null",
+    "progress=false",
+]
+
+
+def _train(tmp_path, *args, check=True, **kw):
+    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, *args]
+    return subprocess.run(cmd, capture_output=True, text=True, check=check, cwd=tmp_path, **kw)
+
+
+def _metrics(run_dir):
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    for r in rows:
+        r.pop("wall_s")
+    return rows
+
+
+@pytest.mark.slow
+def test_run_directory_and_bitwise_resume_after_sigkill(tmp_path):
+    steps = f"total_env_steps={64 * 8 * 40}"
+    # the uninterrupted reference
+    out = _train(tmp_path, steps, "run_name=full")
+    assert "deterministic" in out.stdout and "compile" in out.stdout
+    full = tmp_path / "full"
+    for name in ("config.yaml", "metrics.jsonl", "eval.json", "summary.json"):
+        assert (full / name).exists(), name
+    assert any((full / "tb").iterdir())
+    ev = json.loads((full / "eval.json").read_text())
+    assert set(ev) == {"deterministic", "stochastic"} and "success_rate" in ev["deterministic"]
+    cfg = yaml.safe_load((full / "config.yaml").read_text())
+    assert cfg["ppo"]["num_envs"] == 64 and cfg["env"]["name"] == "arm_reach"
+
+    # the same run, killed with SIGKILL once a few checkpoints exist
+    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, steps, "run_name=killed"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpts = tmp_path / "killed" / "checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if ckpts.exists() and any(p.name == "6" for p in ckpts.iterdir()):
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_rows = len(_metrics(tmp_path / "killed"))
+    assert killed_rows < 40
+
+    out = _train(tmp_path, "resume=" + str(tmp_path / "killed"))
+    assert "resumed at" in out.stdout
+    resumed = _metrics(tmp_path / "killed")
+    reference = _metrics(full)
+    assert [r["iteration"] for r in resumed] == list(range(1, 41))
+    assert resumed == reference  # bit for bit, not only close
+
+
+def test_incompatible_checkpoint_is_a_clear_error(tmp_path, reach_env):
+    from armjax import spaces
+    from armjax.ppo import PPOConfig, make_train
+
+    def state(hidden):
+        tr = make_train(reach_env, spaces.make("continuous", reach_env),
+                        PPOConfig(num_envs=8, rollout_length=4, num_minibatches=1, hidden=hidden))
+        return jax.jit(tr.init)(jax.random.PRNGKey(0))
+
+    mngr = checkpoint.manager(tmp_path / "ck")
+    checkpoint.save(mngr, 1, state((16, 16)))
+    with pytest.raises(checkpoint.IncompatibleCheckpoint, match=r"does not match this config.*params"):
+        checkpoint.restore(mngr, state((32, 32)))
+    restored = checkpoint.restore(mngr, state((16, 16)))
+    assert int(restored.iteration) == 0
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["ppo.learning_rat=0.1"], "learning_rat"),
+        (["env=arm_push"], "arm_push"),
+        (["physics=bullet"], "bullet"),
+        (["ppo.ratio=both"], "ppo.ratio='both'"),
+        (["resume=/no/such/run"], "no config.yaml"),
+    ],
+)
+def test_bad_cli_input_fails_with_one_clear_message(tmp_path, args, message):
+    out = _train(tmp_path, *args, check=False, timeout=120)
+    assert out.returncode != 0
+    assert message in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+@pytest.mark.slow
+def test_evaluate_cli_and_video(tmp_path):
+    _train(tmp_path, f"total_env_steps={64 * 8 * 2}", "run_name=tiny")
+    video = tmp_path / "tiny.mp4"
+    cmd = [sys.executable, "-m", "armjax.evaluate", str(tmp_path / "tiny"), "episodes=8", "--video", str(video),
+           "--video-episodes", "1"]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    result = json.loads(out.stdout[: out.stdout.rindex("}") + 1])
+    assert result["deterministic"]["episodes"] == 8
+    assert video.stat().st_size > 1000
+    bad = subprocess.run([sys.executable, "-m", "armjax.evaluate", str(tmp_path / "nope")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "not a run directory" in bad.stderr
