@@ -114,7 +114,7 @@ def run_brax(args, num_envs: int, physics: str) -> Run:
             if run.first_step_s is None:
                 run.first_step_s = now
             points.append((now, float(step)))
-            run.log(now, step, float(metrics["episode/success"]), float(metrics.get("_episodes", 0)))
+            run.log(now, step, float(metrics["episode/success"]), float(metrics.get("episode/_episodes", 0)))
             return
         # host loop, after each epoch: the place where stopping is safe
         if "eval/episode_success" in metrics:

@@ -36,7 +36,7 @@ import numpy as np
 # runnable as a script from the repo root as well as with -m
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.common import print_table, write_results
-from benchmarks.trainers import TARGET, Run, load_average, run_armjax
+from benchmarks.trainers import MIN_EPISODES, TARGET, Run, load_average, run_armjax
 
 ARMJAX_CFG = dict(
     num_envs=1024,
@@ -235,7 +235,7 @@ def main() -> None:
     write_results(
         "compare_sb3",
         rows + raw,
-        {"args": vars(args), "armjax": ARMJAX_CFG, "target": TARGET},
+        {"args": vars(args), "armjax": ARMJAX_CFG, "target": TARGET, "min_episodes": MIN_EPISODES},
         tag=args.tag,
         curves={r.trainer: r.curve for r in runs},
         load_average={"before": load_before, "after": load_average()},

@@ -43,7 +43,9 @@ def fmt(v: Any) -> str:
         return "–"
     if isinstance(v, bool):
         return str(v)
-    if isinstance(v, (int, float)):
+    if isinstance(v, int):
+        return f"{v:,}"
+    if isinstance(v, float):
         if v == 0:
             return "0"
         if abs(v) >= 1000:
@@ -65,7 +67,10 @@ def machine_line(doc: dict) -> str:
     m, v = doc.get("machine", {}), doc.get("versions", {})
     vers = ", ".join(f"{k} {v[k]}" for k in sorted(v))
     load = doc.get("load_average")
-    load_s = f"; load avg before/after {load.get('before')}/{load.get('after')}" if isinstance(load, dict) else ""
+    load_s = ""
+    if isinstance(load, dict):
+        b, a = ([round(x, 2) for x in load.get(k) or []] for k in ("before", "after"))
+        load_s = f"; 1/5/15-min load average before {b}, after {a} (shared machine)"
     return (
         f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores, JAX backend {m.get('jax_backend', '?')} "
         f"({m.get('device', '?')}); {doc.get('date', '?')}{load_s}. Versions: {vers}."
@@ -114,6 +119,17 @@ def plot_throughput(series: dict, out: Path) -> bool:
     return True
 
 
+def _plot_points(pts: list, min_episodes: float) -> list:
+    """Points resting on at least `min_episodes` episodes (where recorded), one
+    per wall time: iterations run in one compiled chunk share the chunk's end
+    time, and the last of them is what the host saw then."""
+    by_wall: dict[float, list] = {}
+    for p in pts:
+        if len(p) < 4 or p[3] >= min_episodes:
+            by_wall[p[0]] = p
+    return [by_wall[w] for w in sorted(by_wall)]
+
+
 def plot_curves(name: str, doc: dict, out: Path) -> bool:
     curves = doc.get("curves") or {}
     curves = {k: v for k, v in curves.items() if v}
@@ -125,9 +141,11 @@ def plot_curves(name: str, doc: dict, out: Path) -> bool:
     import matplotlib.pyplot as plt
 
     target = (doc.get("config") or {}).get("target")
+    min_ep = (doc.get("config") or {}).get("min_episodes", 100)
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for label, pts in sorted(curves.items()):
-        ax.plot([p[0] for p in pts], [p[2] for p in pts], "-", label=label)
+        pts = _plot_points(pts, min_ep)
+        ax.plot([p[0] for p in pts], [p[2] for p in pts], ".-", label=label)
     if target:
         ax.axhline(target, color="gray", ls="--", lw=0.8, label=f"target {target}")
     ax.set_xscale("log")
