@@ -237,7 +237,7 @@ def main() -> None:
         rows + raw,
         {"args": vars(args), "armjax": ARMJAX_CFG, "target": TARGET, "min_episodes": MIN_EPISODES},
         tag=args.tag,
-        curves={r.trainer: r.curve for r in runs},
+        curves={r.trainer: r.record() for r in runs},
         load_average={"before": load_before, "after": load_average()},
     )
 

@@ -37,20 +37,40 @@ class Run:
     # wall time spent training, compile excluded (for steps/s)
     train_s: float = 0.0
     notes: str = ""
+    # the trainer's success figures already average over >= MIN_EPISODES
+    # episodes (Brax's last-100 buffer); otherwise they are pooled below
+    windowed: bool = False
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def log(self, wall: float, steps: float, success: float, episodes: float) -> None:
         self.curve.append((float(wall), float(steps), float(success), float(episodes)))
 
+    def pooled(self) -> list[tuple[float, float, float, float]]:
+        """The curve with each point's success pooled over the latest points
+        until at least MIN_EPISODES episodes: with few envs one iteration
+        ends only a handful of episodes. Points short of that are dropped."""
+        if self.windowed:
+            return [c for c in self.curve if c[3] >= MIN_EPISODES]
+        out = []
+        for i, (wall, steps, _, _) in enumerate(self.curve):
+            hits = eps = 0.0
+            for _, _, success, episodes in reversed(self.curve[: i + 1]):
+                hits += success * episodes
+                eps += episodes
+                if eps >= MIN_EPISODES:
+                    out.append((wall, steps, hits / eps, eps))
+                    break
+        return out
+
     def time_to(self, target: float = TARGET) -> tuple[float | None, float | None]:
-        for wall, steps, success, episodes in self.curve:
-            if success >= target and episodes >= MIN_EPISODES:
+        for wall, steps, success, _ in self.pooled():
+            if success >= target:
                 return wall, steps
         return None, None
 
     def row(self, target: float = TARGET) -> dict[str, Any]:
         t, s = self.time_to(target)
-        successes = [c[2] for c in self.curve if c[3] >= MIN_EPISODES]
+        successes = [c[2] for c in self.pooled()]
         return {
             "trainer": self.trainer,
             "physics": self.physics,
@@ -68,6 +88,10 @@ class Run:
             "notes": self.notes,
             **self.extra,
         }
+
+    def record(self) -> list[tuple[float, float, float, float]]:
+        """The curve as stored in results files: pooled success (see `pooled`)."""
+        return self.pooled()
 
 
 def run_armjax(

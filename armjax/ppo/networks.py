@@ -55,7 +55,13 @@ class ActorCritic(nn.Module):
     def __call__(self, obs: jax.Array) -> tuple[Any, jax.Array]:
         features = self.actor(obs)
         critic_features = features if self.shared else self.critic(obs)
-        return self.policy_head(features), self.value_head(critic_features)[..., 0]
+        # heads that model per-joint policies (spaces.separate) declare
+        # `wants_obs` to read the observation itself, not only the trunk features
+        if getattr(self.policy_head, "wants_obs", False):
+            dist = self.policy_head(features, obs)
+        else:
+            dist = self.policy_head(features)
+        return dist, self.value_head(critic_features)[..., 0]
 
     def value(self, obs: jax.Array) -> jax.Array:
         return self.value_head(self.critic(obs))[..., 0]
