@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import math
-
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from armjax.spaces import distributions as D
 from armjax.spaces.base import ActionSpace, Params
-
-_LOG_2PI = math.log(2.0 * math.pi)
 
 
 class GaussianHead(nn.Module):
@@ -26,32 +23,51 @@ class GaussianHead(nn.Module):
         return {"mean": mean, "log_std": jnp.broadcast_to(log_std, mean.shape)}
 
 
+SQUASHES = ("clip", "tanh")
+
+
 class Continuous(ActionSpace):
-    """Gaussian actions, stored unclipped and clipped to [-1, 1] when applied."""
+    """Gaussian joint increments, mapped into [-1, 1] by clipping or tanh squashing.
 
-    name = "continuous"
+    `squash="clip"`: actions are stored unclipped and clipped when applied (the
+    density ignores the clipping). `squash="tanh"`: actions are a = tanh(u),
+    stored squashed, with the change-of-variables log-det in the density; the
+    mode is tanh(mean).
+    """
 
-    def __init__(self, action_size: int, init_log_std: float = 0.0):
+    def __init__(self, action_size: int, init_log_std: float = 0.0, squash: str = "clip"):
+        if squash not in SQUASHES:
+            raise ValueError(f"squash={squash!r}; choose one of {SQUASHES}")
         self.action_size = action_size
         self.init_log_std = init_log_std
+        self.squash = squash
+        self.name = "continuous" if squash == "clip" else "continuous_tanh"
 
     def head(self) -> nn.Module:
         return GaussianHead(self.action_size, self.init_log_std)
 
     def sample(self, params: Params, key: jax.Array) -> jax.Array:
-        noise = jax.random.normal(key, params["mean"].shape)
-        return params["mean"] + jnp.exp(params["log_std"]) * noise
+        if self.squash == "tanh":
+            return D.tanh_gaussian_sample(key, params["mean"], params["log_std"])
+        return D.gaussian_sample(key, params["mean"], params["log_std"])
 
     def log_prob(self, params: Params, action: jax.Array) -> jax.Array:
-        z = (action - params["mean"]) * jnp.exp(-params["log_std"])
-        per_dim = -0.5 * z * z - params["log_std"] - 0.5 * _LOG_2PI
+        if self.squash == "tanh":
+            per_dim = D.tanh_gaussian_log_prob(params["mean"], params["log_std"], action)
+        else:
+            per_dim = D.gaussian_log_prob(params["mean"], params["log_std"], action)
         return per_dim.sum(-1, keepdims=True)
 
     def entropy(self, params: Params) -> jax.Array:
-        per_dim = params["log_std"] + 0.5 * (1.0 + _LOG_2PI)
+        if self.squash == "tanh":
+            per_dim = D.tanh_gaussian_entropy(params["mean"], params["log_std"])
+        else:
+            per_dim = D.gaussian_entropy(params["log_std"])
         return per_dim.sum(-1, keepdims=True)
 
     def mode(self, params: Params) -> jax.Array:
+        if self.squash == "tanh":
+            return D.tanh_gaussian_mode(params["mean"])
         return params["mean"]
 
     def decode(self, action: jax.Array, env, env_state) -> jax.Array:
