@@ -101,7 +101,7 @@ def run_brax(args, num_envs: int, physics: str) -> Run:
     ppo.metric_logger.EpisodeMetricsLogger = CountingLogger
 
     t0 = time.perf_counter()
-    run = Run("brax", num_envs, physics)
+    run = Run("brax", num_envs, physics, windowed=True)
     env = BraxReach(args.env, physics=physics)
     samples = num_envs * SHARED["rollout_length"]
     steps_per_epoch = samples * args.brax_steps_per_epoch
@@ -243,7 +243,7 @@ def main() -> None:
         {"args": vars(args), "armjax_physics": armjax_physics, "brax_physics": "mjx", "target": TARGET,
          "min_episodes": MIN_EPISODES, "device_put_replicated_shim": shimmed},
         tag=args.tag,
-        curves={f"{r.trainer}@{r.num_envs}": r.curve for r in runs},
+        curves={f"{r.trainer}@{r.num_envs}": r.record() for r in runs},
         load_average={"before": load_before, "after": load_average()},
     )
 
