@@ -53,6 +53,29 @@ def _plain(cfg: Any) -> dict:
     return json.loads(json.dumps(cfg))
 
 
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+
+
+def compose(overrides: list[str] | None = None) -> dict:
+    """The config `python train.py <overrides>` would run, as a plain dict.
+
+    For notebooks and scripts: `train(compose(["env=arm_reach", "seed=1"]))`.
+    """
+    from hydra import compose as hydra_compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
+        cfg = hydra_compose(config_name="config", overrides=list(overrides or []))
+    cfg = _plain(cfg)
+    cfg.pop("hydra", None)
+    return cfg
+
+
+def read_metrics(run_dir: Path) -> dict[str, np.ndarray]:
+    """A run's metrics.jsonl as columns: {"env_steps": array, "success_rate": array, ...}."""
+    rows = [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
+
+
 def ppo_config(cfg: dict) -> PPOConfig:
     fields = {f.name for f in dataclasses.fields(PPOConfig)}
     opts = dict(cfg["ppo"])
