@@ -1,0 +1,3 @@
+name: continuous_tanh
+options:
+  init_log_std: 0.0

@@ -1,0 +1,4 @@
+name: different_encoders
+options:
+  bins: 5
+  hidden: [32]

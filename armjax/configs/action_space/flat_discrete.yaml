@@ -1,0 +1,3 @@
+name: flat_discrete
+options:
+  bins: 3

@@ -1,0 +1,3 @@
+name: multi_discrete
+options:
+  bins: 5

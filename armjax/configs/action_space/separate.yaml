@@ -1,0 +1,4 @@
+name: separate
+options:
+  bins: 5
+  hidden: [32]
