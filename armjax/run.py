@@ -24,7 +24,7 @@ import jax
 import numpy as np
 import yaml
 
-from armjax import checkpoint, envs, spaces
+from armjax import checkpoint, curriculum, envs, spaces
 from armjax.envs.base import Env
 from armjax.ppo import PPOConfig, Trainer, TrainState, make_train
 from armjax.spaces.base import ActionSpace
@@ -96,7 +96,8 @@ def build(cfg: Any) -> tuple[Env, ActionSpace, Trainer]:
     env = envs.make(name, physics=physics["backend"], constraints=physics.get("constraints", False), **env_opts)
     space_cfg = cfg.get("action_space", {"name": "continuous"})
     space = spaces.make(space_cfg["name"], env, **(space_cfg.get("options") or {}))
-    return env, space, make_train(env, space, ppo_config(cfg))
+    cur = curriculum.make_config(cfg.get("curriculum"))
+    return env, space, make_train(env, space, ppo_config(cfg), curriculum=cur)
 
 
 def enable_compile_cache(path: str | None) -> None:

@@ -1,5 +1,6 @@
 # python train.py env=arm_reach [group=option ...] [key=value ...]
 defaults:
+  - curriculum: none
   - env: arm_reach
   - ppo: arm_reach
   - physics: auto

@@ -51,8 +51,13 @@ class Env(abc.ABC):
     def action_size(self) -> int: ...
 
     @abc.abstractmethod
-    def reset(self, key: jax.Array) -> State:
-        """Starts a fresh episode."""
+    def reset(self, key: jax.Array, task: dict[str, jax.Array] | None = None) -> State:
+        """Starts a fresh episode.
+
+        `task`: per-episode task parameters (a curriculum's current stage);
+        an env that takes them keeps them in `info["task"]`, and auto-reset
+        passes them on to the next episode.
+        """
 
     @abc.abstractmethod
     def step_episode(self, state: State, action: jax.Array) -> State:
@@ -62,7 +67,8 @@ class Env(abc.ABC):
         """One control step; an episode that ends is replaced by a fresh one."""
         state = self.step_episode(state, action)
         next_key, reset_key = jax.random.split(state.info["rng"])
-        return _swap_in(state, self.reset(reset_key), state.done.astype(bool), next_key)
+        fresh = self.reset(reset_key, state.info.get("task"))
+        return _swap_in(state, fresh, state.done.astype(bool), next_key)
 
 
 def _swap_in(state: State, fresh: State, ended: jax.Array, key: jax.Array) -> State:
@@ -99,18 +105,20 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
     states = jax.vmap(env.step_episode)(states, actions)
     ended = states.done.astype(bool)
     n = ended.shape[0]
+    task = states.info.get("task")
 
     def everything(states: State) -> State:
         keys = jax.vmap(jax.random.split)(states.info["rng"])
-        return _swap_in(states, jax.vmap(env.reset)(keys[:, 1]), ended, keys[:, 0])
+        return _swap_in(states, jax.vmap(env.reset)(keys[:, 1], task), ended, keys[:, 0])
 
     if max_resets is None or max_resets >= n:
         return everything(states)
 
     def compact(states: State) -> State:
         idx = jnp.nonzero(ended, size=max_resets, fill_value=n)[0]
-        keys = jax.vmap(jax.random.split)(states.info["rng"][jnp.minimum(idx, n - 1)])
-        fresh = jax.vmap(env.reset)(keys[:, 1])
+        safe = jnp.minimum(idx, n - 1)
+        keys = jax.vmap(jax.random.split)(states.info["rng"][safe])
+        fresh = jax.vmap(env.reset)(keys[:, 1], jax.tree.map(lambda x: x[safe], task))
         # scatter the fresh episodes over the ended ones (padding is dropped);
         # only physics, obs and info (with the advanced keys) are read
         fresh_info = {**fresh.info, "rng": keys[:, 0]}

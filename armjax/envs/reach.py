@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from armjax import geometry, kinematics, physics as physics_lib
+from armjax.envs import robust
 from armjax.envs.base import Env, PhysicsState, State
 
 DEFAULT_REWARD_SCALES = {
@@ -25,6 +26,10 @@ DEFAULT_REWARD_SCALES = {
     "collision": -5.0,  # once, when a link touches an obstacle or the table
     "action_rate": -0.1,  # × ‖a − a_prev‖
     "joint_limit": -0.5,  # per joint beyond `joint_limit_fraction` of its range
+    # on a collision, × the distance term for the steps the episode had left:
+    # without it, ending an episode by crashing saves the distance penalty of
+    # the remaining horizon, and crashing early beats reaching slowly
+    "collision_horizon": 0.0,
 }
 
 
@@ -66,9 +71,29 @@ class ReachConfig:
     # "home" targets are valid, so 8 candidates fail about once in 10^5)
     sample_candidates: int = 8
     obstacle_candidates: int = 16
+    # --- sim-to-real gap (armjax/envs/robust.py); all off by default, and off
+    # costs nothing: none of it is traced unless configured.
+    # per-episode multipliers drawn uniformly in [lo, hi] (null: not randomized)
+    mass_scale: tuple[float, float] | None = None  # link masses and inertias
+    damping_scale: tuple[float, float] | None = None  # joint damping
+    armature_scale: tuple[float, float] | None = None  # joint armature
+    gain_scale: tuple[float, float] | None = None  # servo stiffness kp
+    # the policy's action reaches the arm this many control steps late, drawn
+    # per episode uniformly from [lo, hi]
+    action_delay: tuple[int, int] = (0, 0)
+    action_noise: float = 0.0  # std of Gaussian noise on the applied action ([-1, 1] units)
+    # std of per-step Gaussian noise on what the policy observes: joint angles
+    # (rad), joint velocities (rad/s), target and obstacle positions (m)
+    obs_noise: dict[str, float] = dataclasses.field(
+        default_factory=lambda: {"qpos": 0.0, "qvel": 0.0, "target": 0.0, "obstacles": 0.0}
+    )
+    history: int = 1  # the observation stacks this many latest frames (newest first)
 
 
 TARGET_REGIONS = ("home", "full")
+# per-env task parameters a curriculum may set at reset (armjax/curriculum.py);
+# without them the config's values are used as Python constants
+TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_offset", "target_range")
 SLOT_COUNT = 3  # obstacle slots in scene_reach.xml
 _FAR = jnp.array([0.0, 0.0, -10.0])
 
@@ -127,6 +152,15 @@ class ArmReach(Env):
             [b != first_moving for b in self.chain.capsule_body], bool
         )
         self.reward_scales = {**{k: 0.0 for k in DEFAULT_REWARD_SCALES}, **config.reward_scales}
+        self.dynamics = robust.Dynamics(self.model, config)
+        self._delay = robust.check_delay(config.action_delay)
+        self._obs_noise = robust.check_obs_noise(config.obs_noise)
+        if config.action_noise < 0:
+            raise ValueError(f"action_noise must be >= 0, got {config.action_noise}")
+        if config.history < 1:
+            raise ValueError(f"history must be >= 1, got {config.history}")
+        self._noisy_obs = any(v > 0 for v in self._obs_noise.values())
+        self._needs_noise_key = self._noisy_obs or config.action_noise > 0
 
     # ----------------------------------------------------------------- sizes
     @property
@@ -138,8 +172,45 @@ class ArmReach(Env):
         return self.config.max_obstacles > 0
 
     @property
-    def observation_size(self) -> int:
+    def frame_size(self) -> int:
+        """Size of one observation frame (`observation_size` stacks `history` of them)."""
         return 28 + (8 * SLOT_COUNT + 4 if self.has_obstacles else 0)
+
+    @property
+    def observation_size(self) -> int:
+        return self.frame_size * self.config.history
+
+    def default_task(self) -> dict[str, jax.Array]:
+        """The config's task parameters as arrays: what `reset(key, task)` reads."""
+        c = self.config
+        return {
+            "min_obstacles": jnp.asarray(c.min_obstacles, jnp.int32),
+            "max_obstacles": jnp.asarray(c.max_obstacles, jnp.int32),
+            "obstacle_scale": jnp.asarray(1.0, jnp.float32),
+            "obstacle_path_offset": jnp.asarray(c.obstacle_path_offset, jnp.float32),
+            "target_range": jnp.asarray(c.target_range, jnp.float32),
+        }
+
+    def _task(self, task: dict | None) -> dict:
+        c = self.config
+        if task is None:
+            # Python constants: without a curriculum nothing new is traced
+            return {
+                "min_obstacles": c.min_obstacles,
+                "max_obstacles": c.max_obstacles,
+                "obstacle_scale": 1.0,
+                "obstacle_path_offset": c.obstacle_path_offset,
+                "target_range": c.target_range,
+            }
+        bad = sorted(set(task) ^ set(TASK_KEYS))
+        if bad:
+            raise ValueError(f"task parameters {bad} missing or unknown; expected {TASK_KEYS}")
+        # a curriculum may ask for fewer obstacles than the slots, never more
+        return {
+            **task,
+            "min_obstacles": jnp.clip(task["min_obstacles"], 0, c.max_obstacles),
+            "max_obstacles": jnp.clip(task["max_obstacles"], task["min_obstacles"], c.max_obstacles),
+        }
 
     # --------------------------------------------------------------- geometry
     def _table_clearance(self, caps: kinematics.Capsules) -> jax.Array:
@@ -155,18 +226,18 @@ class ArmReach(Env):
         return jnp.min(self._slot_clearance(self.chain.capsules(qpos), obstacles))
 
     # -------------------------------------------------------------- sampling
-    def _sample_joint_targets(self, key: jax.Array, n: int) -> jax.Array:
+    def _sample_joint_targets(self, key: jax.Array, n: int, target_range: Any) -> jax.Array:
         c = self.config
         if c.target_region == "home":
-            q = self._home + jax.random.uniform(key, (n, self.model.nq), minval=-c.target_range, maxval=c.target_range)
+            q = self._home + jax.random.uniform(key, (n, self.model.nq), minval=-target_range, maxval=target_range)
         else:
             q = jax.random.uniform(key, (n, self.model.nq), minval=self._lo, maxval=self._hi)
         return jnp.clip(q, self._lo, self._hi)
 
-    def _sample_target(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+    def _sample_target(self, key: jax.Array, task: dict) -> tuple[jax.Array, jax.Array]:
         """A reachable target and a joint configuration that reaches it."""
         c = self.config
-        q = self._sample_joint_targets(key, c.sample_candidates)
+        q = self._sample_joint_targets(key, c.sample_candidates, task["target_range"])
         ee, caps = jax.vmap(self.chain.ee_and_capsules)(q)
         valid = ee[:, 2] >= c.min_target_height
         if c.table_collision:
@@ -174,7 +245,8 @@ class ArmReach(Env):
         return _first_valid(valid, (ee, q))
 
     def _sample_obstacles(
-        self, key: jax.Array, start: jax.Array, goal_q: jax.Array, ee0: jax.Array, target: jax.Array
+        self, key: jax.Array, start: jax.Array, goal_q: jax.Array, ee0: jax.Array, target: jax.Array,
+        task: dict,
     ) -> dict:
         """Obstacles near the start→target line, clear of start and goal poses."""
         c = self.config
@@ -185,15 +257,16 @@ class ArmReach(Env):
         # later candidates stray further from the path, so short paths (where
         # the arm itself is near the line) still find room for an obstacle
         spread = jnp.linspace(1.0, 3.0, c_k)[:, None, None]
-        offset = jax.random.normal(keys[1], shape + (3,)) * c.obstacle_path_offset * spread
+        offset = jax.random.normal(keys[1], shape + (3,)) * task["obstacle_path_offset"] * spread
         center = ee0 + t[..., None] * (target - ee0) + offset
         radius = jax.random.uniform(keys[2], shape, minval=c.obstacle_radius[0], maxval=c.obstacle_radius[1])
+        radius = radius * task["obstacle_scale"]
         direction = jax.random.normal(keys[3], shape + (3,))
         direction /= jnp.linalg.norm(direction, axis=-1, keepdims=True) + 1e-9
         half = jax.random.uniform(keys[4], shape, minval=c.obstacle_half_length[0], maxval=c.obstacle_half_length[1])
         is_capsule = jax.random.uniform(keys[5], shape) < c.capsule_probability
-        half_axis = direction * jnp.where(is_capsule, half, 0.0)[..., None]
-        count = jax.random.randint(keys[6], (), c.min_obstacles, c.max_obstacles + 1)
+        half_axis = direction * jnp.where(is_capsule, half * task["obstacle_scale"], 0.0)[..., None]
+        count = jax.random.randint(keys[6], (), task["min_obstacles"], task["max_obstacles"] + 1)
         active = jnp.broadcast_to(jnp.arange(SLOT_COUNT) < count, shape)
         cand = {"center": center, "half_axis": half_axis, "radius": radius, "active": active, "capsule": is_capsule}
 
@@ -225,15 +298,17 @@ class ArmReach(Env):
         return gap.min(axis=0)
 
     # ------------------------------------------------------------------- API
-    def reset(self, key: jax.Array) -> State:
+    def reset(self, key: jax.Array, task: dict[str, jax.Array] | None = None) -> State:
+        """A fresh episode; `task` (see `default_task`) overrides the config's task parameters."""
         c = self.config
+        t = self._task(task)
         k_start, k_target, k_obs, k_next = jax.random.split(key, 4)
         qpos = jnp.clip(
             self._home + jax.random.uniform(k_start, self._home.shape, minval=-c.init_noise, maxval=c.init_noise),
             self._lo,
             self._hi,
         )
-        target, goal_q = self._sample_target(k_target)
+        target, goal_q = self._sample_target(k_target, t)
         ee = self.chain.ee_pos(qpos)
         info: dict[str, Any] = {
             "rng": k_next,
@@ -244,9 +319,27 @@ class ArmReach(Env):
             "episode_return": jnp.zeros(()),
         }
         if self.has_obstacles:
-            info["obstacles"] = self._sample_obstacles(k_obs, qpos, goal_q, ee, target)
+            info["obstacles"] = self._sample_obstacles(k_obs, qpos, goal_q, ee, target, t)
+        if task is not None:
+            info["task"] = task
+        # the sim-to-real options draw from keys of their own, so the task
+        # itself (start, target, obstacles) is the same with or without them
+        if self.dynamics.enabled:
+            info["dynamics"] = self.dynamics.sample(jax.random.fold_in(key, 1))
+        if self._delay[1] > 0:
+            info["delay"] = jax.random.randint(
+                jax.random.fold_in(key, 2), (), self._delay[0], self._delay[1] + 1
+            )
+            info["action_queue"] = jnp.zeros((self._delay[1], self.action_size))
+        k_noise = None
+        if self._needs_noise_key:
+            k_noise, info["noise_rng"] = jax.random.split(jax.random.fold_in(key, 3))
         phys = PhysicsState(qpos=qpos, qvel=jnp.zeros(self.model.nv), ctrl=qpos[: self.model.nu])
-        obs, _ = self._observe(phys, info)
+        frame, _ = self._observe(phys, info, k_noise)
+        obs = frame
+        if c.history > 1:
+            info["obs_history"] = jnp.broadcast_to(frame, (c.history - 1, frame.shape[0]))
+            obs, _ = robust.push_history(info["obs_history"], frame)
         zero = jnp.zeros(())
         metrics = {f"reward/{k}": zero for k in self.reward_scales}
         metrics.update(
@@ -262,26 +355,50 @@ class ArmReach(Env):
         info["final_obs"] = obs
         return State(physics=phys, obs=obs, reward=zero, done=zero, truncation=zero, metrics=metrics, info=info)
 
-    def _observe(self, phys: PhysicsState, info: dict) -> tuple[jax.Array, dict]:
+    def _observe(
+        self, phys: PhysicsState, info: dict, noise_key: jax.Array | None = None
+    ) -> tuple[jax.Array, dict]:
+        """(one observation frame, the true geometry the reward and termination use).
+
+        With observation noise on, the frame is computed from noisy joint
+        angles, velocities, target and obstacle positions (so the end-effector
+        position it reports is off too); the geometry stays exact.
+        """
         c = self.config
         r = self.workspace_radius
         ee, caps = self.chain.ee_and_capsules(phys.qpos)
-        to_target = info["target"] - ee
-        dist = jnp.linalg.norm(to_target)
-        mid, half_range = (self._hi + self._lo) / 2, (self._hi - self._lo) / 2
-        parts = [
-            (phys.qpos - mid) / half_range,
-            jnp.tanh(phys.qvel / c.velocity_obs_scale),
-            ee / r,
-            info["target"] / r,
-            to_target / r,
-            dist[None] / r,
-            info["prev_action"],
-        ]
+        dist = jnp.linalg.norm(info["target"] - ee)
         geo = {"ee": ee, "dist": dist, "table": self._table_clearance(caps)}
         if self.has_obstacles:
-            obstacles = info["obstacles"]
-            per_slot = self._slot_clearance(caps, obstacles)
+            geo["per_slot"] = self._slot_clearance(caps, info["obstacles"])
+            geo["clearance"] = jnp.min(geo["per_slot"])
+        qpos, qvel, target = phys.qpos, phys.qvel, info["target"]
+        obstacles = info.get("obstacles")
+        per_slot = geo.get("per_slot")
+        if self._noisy_obs and noise_key is not None:
+            n = self._obs_noise
+            kq, kv, kt, ko = jax.random.split(noise_key, 4)
+            qpos = qpos + n["qpos"] * jax.random.normal(kq, qpos.shape)
+            qvel = qvel + n["qvel"] * jax.random.normal(kv, qvel.shape)
+            target = target + n["target"] * jax.random.normal(kt, target.shape)
+            ee, caps = self.chain.ee_and_capsules(qpos)
+            if self.has_obstacles:
+                noise = n["obstacles"] * jax.random.normal(ko, obstacles["center"].shape)
+                obstacles = {**obstacles, "center": obstacles["center"] + noise}
+                per_slot = self._slot_clearance(caps, obstacles)
+        to_target = target - ee
+        seen_dist = jnp.linalg.norm(to_target)
+        mid, half_range = (self._hi + self._lo) / 2, (self._hi - self._lo) / 2
+        parts = [
+            (qpos - mid) / half_range,
+            jnp.tanh(qvel / c.velocity_obs_scale),
+            ee / r,
+            target / r,
+            to_target / r,
+            seen_dist[None] / r,
+            info["prev_action"],
+        ]
+        if self.has_obstacles:
             nearest = jnp.argmin(per_slot)
             clearance = per_slot[nearest]
             active = obstacles["active"][:, None]
@@ -294,7 +411,6 @@ class ArmReach(Env):
                 rel[nearest] / r,
                 jnp.clip(clearance, 0.0, c.clearance_obs_scale)[None] / c.clearance_obs_scale,
             ]
-            geo["clearance"] = clearance
         return jnp.concatenate(parts).astype(jnp.float32), geo
 
     def step_episode(self, state: State, action: jax.Array) -> State:
@@ -303,17 +419,29 @@ class ArmReach(Env):
         nan_actions = (~finite).any().astype(jnp.float32)
         action = jnp.clip(jnp.where(finite, action, 0.0), -1.0, 1.0)
 
+        info = dict(state.info)
+        applied = action
+        if self._delay[1] > 0:
+            applied, info["action_queue"] = robust.delay_action(info["action_queue"], action, info["delay"])
+        k_obs = None
+        if self._needs_noise_key:
+            k_obs, k_act, info["noise_rng"] = jax.random.split(info["noise_rng"], 3)
+            if c.action_noise > 0:
+                applied = applied + c.action_noise * jax.random.normal(k_act, applied.shape)
+                applied = jnp.clip(applied, -1.0, 1.0)
+
         p = state.physics
-        ctrl = jnp.clip(p.ctrl + action * self._step_size, self._lo, self._hi)
-        qpos, qvel = self.physics.step(p.qpos, p.qvel, ctrl)
+        ctrl = jnp.clip(p.ctrl + applied * self._step_size, self._lo, self._hi)
+        qpos, qvel = self.physics.step(p.qpos, p.qvel, ctrl, info.get("dynamics"))
         diverged = ~(jnp.isfinite(qpos).all() & jnp.isfinite(qvel).all())
         # a diverged arm is put back where it was; the episode ends below
         qpos = jnp.where(diverged, p.qpos, qpos)
         qvel = jnp.where(diverged, jnp.zeros_like(qvel), qvel)
         phys = PhysicsState(qpos=qpos, qvel=qvel, ctrl=ctrl)
 
-        info = dict(state.info)
-        obs, geo = self._observe(phys, {**info, "prev_action": action})
+        obs, geo = self._observe(phys, {**info, "prev_action": action}, k_obs)
+        if c.history > 1:
+            obs, info["obs_history"] = robust.push_history(info["obs_history"], obs)
         success = geo["dist"] < c.success_radius
         collided = jnp.zeros((), bool)
         if c.table_collision:
@@ -331,6 +459,13 @@ class ArmReach(Env):
             "action_rate": jnp.linalg.norm(action - state.info["prev_action"]),
             "joint_limit": near_limit.sum().astype(jnp.float32),
         }
+        if self.reward_scales["collision_horizon"]:
+            remaining = (c.episode_length - state.info["step"] - 1).astype(jnp.float32)
+            terms["collision_horizon"] = (
+                collided * remaining * geo["dist"] * self.reward_scales["distance"]
+            )
+        else:
+            terms["collision_horizon"] = jnp.zeros(())
         terms = {k: v * self.reward_scales[k] for k, v in terms.items()}
         reward = sum(terms.values())
         reward = jnp.where(diverged, 0.0, reward)

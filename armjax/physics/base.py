@@ -25,14 +25,41 @@ class Physics(Protocol):
     n_substeps: int
 
     def step(
-        self, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array
+        self,
+        qpos: jax.Array,
+        qvel: jax.Array,
+        ctrl: jax.Array,
+        model_fields: dict[str, jax.Array] | None = None,
     ) -> tuple[jax.Array, jax.Array]:
         """(nq,), (nv,), (nu,) → next (qpos, qvel) after `n_substeps` steps.
+
+        `model_fields`: MjModel field name → this arm's value (domain
+        randomization), e.g. {"body_mass": (nbody,)}; the model's own values
+        where absent. See `MODEL_FIELDS`.
 
         A diverged simulation returns non-finite values; the environment
         detects and resets it.
         """
         ...
+
+
+# the model fields a step may override per arm
+MODEL_FIELDS = (
+    "body_mass",
+    "body_inertia",
+    "dof_damping",
+    "dof_armature",
+    "actuator_gainprm",
+    "actuator_biasprm",
+)
+
+
+def check_fields(model_fields: dict | None) -> dict:
+    fields = dict(model_fields or {})
+    bad = sorted(set(fields) - set(MODEL_FIELDS))
+    if bad:
+        raise ValueError(f"model field(s) {bad} cannot be set per arm; valid: {', '.join(MODEL_FIELDS)}")
+    return fields
 
 
 def prepare_model(

@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
+from armjax.physics.base import check_fields
+
 
 class MjxPhysics:
     """Physics backend `mjx`: the same model compiled into the JAX program."""
@@ -20,14 +22,25 @@ class MjxPhysics:
         self._data = mjx.make_data(self.mjx_model)
 
     def step(
-        self, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array
+        self,
+        qpos: jax.Array,
+        qvel: jax.Array,
+        ctrl: jax.Array,
+        model_fields: dict[str, jax.Array] | None = None,
     ) -> tuple[jax.Array, jax.Array]:
         # Start each control step from a fresh Data holding only the
         # integration state, exactly as the C backend does.
         data = self._data.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
+        model = self.mjx_model
+        fields = check_fields(model_fields)
+        if fields:
+            # under vmap these are per-arm values: a batched mjx.Model
+            model = model.replace(
+                **{k: jnp.asarray(v, getattr(model, k).dtype) for k, v in fields.items()}
+            )
 
         def substep(d, _):
-            return mjx.step(self.mjx_model, d), None
+            return mjx.step(model, d), None
 
         data, _ = jax.lax.scan(substep, data, None, length=self.n_substeps)
         return data.qpos.astype(jnp.float32), data.qvel.astype(jnp.float32)

@@ -3,11 +3,14 @@
 `jax.pure_callback` hands the whole (vmapped) batch to the host in one call;
 `mujoco.batch.Batch` then steps every simulation on all cores. The batch is
 scratch space: each call writes the complete integration state in and reads it
-back out, so the callback is a pure function of its inputs.
+back out, so the callback is a pure function of its inputs. Per-arm model
+fields (domain randomization) are written the same way: every call writes
+every expanded field, so no call sees what an earlier one left behind.
 """
 
 from __future__ import annotations
 
+import functools
 import threading
 
 import jax
@@ -15,6 +18,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import batch as mj_batch
+
+from armjax.physics.base import check_fields
 
 
 class MujocoBatchPhysics:
@@ -27,6 +32,8 @@ class MujocoBatchPhysics:
         self.n_substeps = n_substeps
         self.nthread = nthread
         self._batches: dict[int, mj_batch.Batch] = {}
+        # per batch: the model fields given per-simulation values so far
+        self._expanded: dict[int, set[str]] = {}
         self._lock = threading.Lock()
 
     def _batch(self, nsim: int) -> mj_batch.Batch:
@@ -37,14 +44,33 @@ class MujocoBatchPhysics:
         return b
 
     def step_numpy(
-        self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray
+        self,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        ctrl: np.ndarray,
+        model_fields: dict[str, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Steps arrays of shape (..., nq), (..., nv), (..., nu) on the host."""
-        lead = np.broadcast_shapes(qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1])
-        nsim = int(np.prod(lead, dtype=np.int64))
+        """Steps arrays of shape (..., nq), (..., nv), (..., nu) on the host.
+
+        `model_fields`: name → (..., *field shape) per-simulation model values.
+        """
         m = self.model
+        fields = {k: np.asarray(v) for k, v in check_fields(model_fields).items()}
+        shapes = [qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1]]
+        for k, v in fields.items():
+            base = getattr(m, k).shape
+            shapes.append(v.shape[: v.ndim - len(base)])
+        lead = np.broadcast_shapes(*shapes)
+        nsim = int(np.prod(lead, dtype=np.int64))
         with self._lock:  # a Batch must not be driven from two threads at once
             b = self._batch(nsim)
+            expanded = self._expanded.setdefault(nsim, set())
+            for k in expanded - set(fields):
+                b.expand(k)[:] = getattr(m, k)
+            for k, v in fields.items():
+                base = getattr(m, k).shape
+                b.expand(k)[:] = np.broadcast_to(v, lead + base).reshape((nsim,) + base)
+                expanded.add(k)
             b.bind("qpos")[:] = np.broadcast_to(qpos, lead + (m.nq,)).reshape(nsim, m.nq)
             b.bind("qvel")[:] = np.broadcast_to(qvel, lead + (m.nv,)).reshape(nsim, m.nv)
             b.bind("ctrl")[:] = np.broadcast_to(ctrl, lead + (m.nu,)).reshape(nsim, m.nu)
@@ -54,15 +80,34 @@ class MujocoBatchPhysics:
             qvel_out = b.bind("qvel").astype(np.float32).reshape(lead + (m.nv,))
         return qpos_out, qvel_out
 
+    def _step_host(self, names: tuple[str, ...], qpos, qvel, ctrl, *values):
+        return self.step_numpy(qpos, qvel, ctrl, dict(zip(names, values)))
+
     def step(
-        self, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array
+        self,
+        qpos: jax.Array,
+        qvel: jax.Array,
+        ctrl: jax.Array,
+        model_fields: dict[str, jax.Array] | None = None,
     ) -> tuple[jax.Array, jax.Array]:
         out_type = (
             jax.ShapeDtypeStruct(qpos.shape, jnp.float32),
             jax.ShapeDtypeStruct(qvel.shape, jnp.float32),
         )
-        # expand_dims: nested vmaps (seeds × envs) arrive as one host call
-        # with all batch axes in front, which becomes one MuJoCo batch.
+        fields = check_fields(model_fields)
+        if not fields:
+            # expand_dims: nested vmaps (seeds × envs) arrive as one host call
+            # with all batch axes in front, which becomes one MuJoCo batch.
+            return jax.pure_callback(
+                self.step_numpy, out_type, qpos, qvel, ctrl, vmap_method="expand_dims"
+            )
+        names = tuple(sorted(fields))
         return jax.pure_callback(
-            self.step_numpy, out_type, qpos, qvel, ctrl, vmap_method="expand_dims"
+            functools.partial(self._step_host, names),
+            out_type,
+            qpos,
+            qvel,
+            ctrl,
+            *(fields[k] for k in names),
+            vmap_method="expand_dims",
         )

@@ -22,6 +22,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from armjax import curriculum as curriculum_lib
+from armjax.curriculum import CurriculumConfig, CurriculumState
 from armjax.envs.base import Env, State, vector_step
 from armjax.normalize import RunningStats
 from armjax.ppo import losses
@@ -90,6 +92,8 @@ class TrainState:
     key: jax.Array
     iteration: jax.Array
     env_steps: jax.Array
+    # stage and rolling success of the curriculum (zeros without one)
+    curriculum: CurriculumState
 
 
 class Transition(NamedTuple):
@@ -132,14 +136,22 @@ def episode_summary(metrics: dict) -> dict:
 
 
 def make_train(
-    env: Env, space: ActionSpace, config: PPOConfig, axis_name: str | None = None
+    env: Env,
+    space: ActionSpace,
+    config: PPOConfig,
+    axis_name: str | None = None,
+    curriculum: CurriculumConfig | None = None,
 ) -> Trainer:
     """Builds the compiled PPO pieces for `env` with actions from `space`.
 
     With `axis_name`, gradients and statistics are averaged across that mapped
     axis (one replica per device), so the same code runs data-parallel.
+    With an enabled `curriculum`, episodes are drawn with the task parameters
+    of the current stage, which advances by rolling training success.
     """
     c = config
+    cur = curriculum if curriculum is not None and curriculum.enabled else None
+    stages = curriculum_lib.stage_table(cur, env.default_task()) if cur is not None else None
     network = ActorCritic(
         policy_head=space.head(), hidden=c.hidden, activation=c.activation, shared=c.shared_trunk
     )
@@ -162,7 +174,11 @@ def make_train(
     def init(key: jax.Array) -> TrainState:
         k_net, k_env, k_run = jax.random.split(key, 3)
         params = network.init(k_net, jnp.zeros((1, env.observation_size)))
-        env_state = v_reset(jax.random.split(k_env, c.num_envs))
+        env_keys = jax.random.split(k_env, c.num_envs)
+        if cur is None:
+            env_state = v_reset(env_keys)
+        else:
+            env_state = v_reset(env_keys, curriculum_lib.task_at(stages, 0, c.num_envs))
         return TrainState(
             params=params,
             opt_state=optimizer.init(params),
@@ -173,6 +189,7 @@ def make_train(
             key=k_run,
             iteration=jnp.zeros((), jnp.int32),
             env_steps=jnp.zeros((), jnp.float32),
+            curriculum=CurriculumState.zeros(),
         )
 
     def rollout(ts: TrainState, key: jax.Array):
@@ -231,6 +248,10 @@ def make_train(
 
     def one_iteration(ts: TrainState, _):
         key, k_roll, k_perm = jax.random.split(ts.key, 3)
+        if cur is not None:
+            # episodes that start from here on are drawn at the current stage
+            task = curriculum_lib.task_at(stages, ts.curriculum.stage, c.num_envs)
+            ts = ts.replace(env_state=ts.env_state.replace(info={**ts.env_state.info, "task": task}))
         env_state, running_return, traj, returns_seen, raw_obs = rollout(ts, k_roll)
 
         reward_scale = 1.0
@@ -280,6 +301,16 @@ def make_train(
         var_returns = jnp.var(returns)
         explained = 1.0 - jnp.var(returns - traj.value) / (var_returns + 1e-8)
         metrics = episode_summary(traj.metrics)
+        cur_state = ts.curriculum
+        if cur is not None:
+            success, episodes = metrics["success_rate"], metrics["episodes"]
+            if axis_name is not None:
+                # every replica advances together, on the pooled success rate
+                ends = jax.lax.psum(episodes, axis_name)
+                success = jax.lax.psum(success * episodes, axis_name) / jnp.maximum(ends, 1.0)
+                episodes = ends
+            metrics.update(curriculum_lib.metrics(cur_state))  # the stage this rollout ran at
+            cur_state = curriculum_lib.update(cur, cur_state, success, episodes)
         metrics.update({k: v.mean() for k, v in terms.items()})
         metrics["explained_variance"] = explained
         metrics["learning_rate"] = (
@@ -296,6 +327,7 @@ def make_train(
             key=key,
             iteration=ts.iteration + 1,
             env_steps=ts.env_steps + steps,
+            curriculum=cur_state,
         )
         metrics["env_steps"] = new.env_steps
         return new, metrics

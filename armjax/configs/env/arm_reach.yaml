@@ -14,7 +14,7 @@ joint_limit_fraction: 0.95
 table_height: 0.0
 table_collision: true
 reward_scales: {distance: -2.0, success: 10.0, collision: -5.0, action_rate: -0.1,
-  joint_limit: -0.5}
+  joint_limit: -0.5, collision_horizon: 0.0}
 min_obstacles: 0
 max_obstacles: 0
 obstacle_radius: [0.03, 0.06]

@@ -1,4 +1,6 @@
 # Reach among 1-3 obstacles; a collision ends the episode
+defaults:
+  - override /curriculum@_global_.curriculum: obstacles
 name: arm_reach_obstacles
 scene: scene_reach
 ctrl_dt: 0.02
@@ -14,7 +16,7 @@ joint_limit_fraction: 0.95
 table_height: 0.0
 table_collision: true
 reward_scales: {distance: -2.0, success: 10.0, collision: -5.0, action_rate: -0.1,
-  joint_limit: -0.5}
+  joint_limit: -0.5, collision_horizon: 1.0}
 min_obstacles: 1
 max_obstacles: 3
 obstacle_radius: [0.03, 0.06]
