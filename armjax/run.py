@@ -267,15 +267,70 @@ def train(cfg: Any) -> dict:
 
 
 def warm_start(state: TrainState, source: Path) -> TrainState:
-    """`state` with the parameters and observation normalizer of run `source`."""
+    """`state` with the parameters and observation normalizer of run `source`.
+
+    Arrays of equal shape are copied. A source whose observation is a prefix
+    of this run's (a reach policy started on the obstacle task, whose first
+    28 features are the reach features) is embedded: the first layer's extra
+    input rows start at zero, so the warm-started policy first acts exactly
+    as the source did, and the normalizer keeps the source's statistics for
+    the shared features (unit variance for the new ones). Anything else of a
+    different shape is an error naming it.
+    """
     if not (source / "checkpoints").exists():
         raise FileNotFoundError(f"init_from={source}: no checkpoints there")
     mngr = checkpoint.manager(source / "checkpoints")
     restored = mngr.restore(mngr.latest_step(), args=checkpoint.ocp.args.StandardRestore())
     from flax import serialization
 
-    params = serialization.from_state_dict(state.params, restored["params"])
-    obs_stats = serialization.from_state_dict(state.obs_stats, restored["obs_stats"])
+    def fit(path, want, have):
+        want_shape, have = np.shape(want), np.asarray(have)
+        if have.shape == want_shape:
+            return have.astype(np.asarray(want).dtype)
+        # an input layer's kernel (in, out): the source's inputs come first
+        if (have.ndim == 2 and len(want_shape) == 2 and have.shape[1] == want_shape[1]
+                and have.shape[0] < want_shape[0]):
+            out = np.zeros(want_shape, np.asarray(want).dtype)
+            out[: have.shape[0]] = have
+            return out
+        raise ValueError(
+            f"init_from={source}: parameter {jax.tree_util.keystr(path)} has shape {have.shape} "
+            f"there and {want_shape} here"
+        )
+
+    target = serialization.to_state_dict(jax.device_get(state.params))
+    source_params = restored["params"]
+    flat = jax.tree_util.tree_flatten_with_path(target)[0]
+    src = dict(jax.tree_util.tree_flatten_with_path(source_params)[0])
+    missing = [jax.tree_util.keystr(p) for p, _ in flat if p not in src]
+    if missing:
+        raise ValueError(f"init_from={source}: parameters {missing[:3]} missing there (another network?)")
+    leaves = [fit(p, x, src[p]) for p, x in flat]
+    params = serialization.from_state_dict(
+        state.params, jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(target), leaves)
+    )
+
+    stats = restored["obs_stats"]
+    mean, m2 = np.asarray(stats["mean"]), np.asarray(stats["m2"])
+    size = int(np.shape(state.obs_stats.mean)[0])
+    count = float(np.asarray(stats["count"]))
+    if mean.shape[0] > size:
+        raise ValueError(f"init_from={source}: observation size {mean.shape[0]} there, {size} here")
+    if mean.shape[0] < size:
+        # the new features' statistics are unknown; a capped count lets the
+        # running normalizer take them up within a few iterations
+        count = min(count, 1e5)
+        var = m2 / max(float(np.asarray(stats["count"])), 1.0)
+        full_var = np.ones(size, np.float32)
+        full_var[: mean.shape[0]] = var
+        full_mean = np.zeros(size, np.float32)
+        full_mean[: mean.shape[0]] = mean
+        mean, m2 = full_mean, full_var * count
+    obs_stats = state.obs_stats.replace(
+        count=jax.numpy.asarray(count, jax.numpy.float32),
+        mean=jax.numpy.asarray(mean, jax.numpy.float32),
+        m2=jax.numpy.asarray(m2, jax.numpy.float32),
+    )
     return state.replace(params=params, obs_stats=obs_stats)
 
 

@@ -15,6 +15,24 @@ _REGISTRY: dict[str, tuple[Callable[[], Any], Callable[[Any], Env]]] = {
         lambda: ReachConfig(min_obstacles=1, max_obstacles=3),
         ArmReach,
     ),
+    # the obstacle task with the sim-to-real gap on: randomized dynamics,
+    # 0-2 steps of action delay, action and observation noise; two stacked
+    # frames let the policy see where its delayed commands are going
+    "arm_reach_obstacles_robust": (
+        lambda: ReachConfig(
+            min_obstacles=1,
+            max_obstacles=3,
+            mass_scale=(0.8, 1.2),
+            damping_scale=(0.5, 2.0),
+            armature_scale=(0.5, 2.0),
+            gain_scale=(0.8, 1.2),
+            action_delay=(0, 2),
+            action_noise=0.05,
+            obs_noise={"qpos": 0.005, "qvel": 0.05, "target": 0.005, "obstacles": 0.005},
+            history=2,
+        ),
+        ArmReach,
+    ),
 }
 
 
@@ -41,7 +59,7 @@ def make_config(name: str, **overrides: Any) -> Any:
         default = getattr(config, k)
         if isinstance(default, tuple) and isinstance(v, (list, tuple)):
             overrides[k] = tuple(v)
-        elif k == "reward_scales":
+        elif k in ("reward_scales", "obs_noise"):
             overrides[k] = {**default, **dict(v)}
     return dataclasses.replace(config, **overrides)
 

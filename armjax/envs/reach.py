@@ -30,6 +30,9 @@ DEFAULT_REWARD_SCALES = {
     # without it, ending an episode by crashing saves the distance penalty of
     # the remaining horizon, and crashing early beats reaching slowly
     "collision_horizon": 0.0,
+    # per step, × how far the arm is inside `proximity_margin` of an obstacle
+    # (0 at the margin, 1 at contact): shaping that keeps a safety distance
+    "proximity": 0.0,
 }
 
 
@@ -67,6 +70,10 @@ class ReachConfig:
     obstacle_path_span: tuple[float, float] = (0.3, 0.7)
     obstacle_margin: float = 0.03  # free space kept around start and goal poses
     clearance_obs_scale: float = 0.2  # observation: clip(clearance, 0, s) / s
+    # observe each link's clearance to its nearest obstacle (as above, scaled),
+    # so the policy need not infer from joint angles which link is close
+    link_clearance_obs: bool = False
+    proximity_margin: float = 0.05  # m, for the "proximity" reward term
     # candidates drawn per reset; the first valid one is used (≈77% of
     # "home" targets are valid, so 8 candidates fail about once in 10^5)
     sample_candidates: int = 8
@@ -174,7 +181,10 @@ class ArmReach(Env):
     @property
     def frame_size(self) -> int:
         """Size of one observation frame (`observation_size` stacks `history` of them)."""
-        return 28 + (8 * SLOT_COUNT + 4 if self.has_obstacles else 0)
+        size = 28 + (8 * SLOT_COUNT + 4 if self.has_obstacles else 0)
+        if self.has_obstacles and self.config.link_clearance_obs:
+            size += len(self.chain.capsule_body)
+        return size
 
     @property
     def observation_size(self) -> int:
@@ -220,6 +230,11 @@ class ArmReach(Env):
     def _slot_clearance(self, caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
         """Clearance (slots,) between the arm and each obstacle; inf for empty slots."""
         return jnp.where(obstacles["active"], self._obstacle_gap(caps, obstacles), jnp.inf)
+
+    def _link_slot_clearance(self, caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
+        """Clearance (links, slots) between each link capsule and each obstacle; inf for empty slots."""
+        gap = self._obstacle_gap(caps, obstacles, per_link=True)
+        return jnp.where(obstacles["active"][None], gap, jnp.inf)
 
     def clearance(self, qpos: jax.Array, obstacles: dict) -> jax.Array:
         """The arm's smallest distance to any active obstacle (m); inf if none."""
@@ -284,7 +299,7 @@ class ArmReach(Env):
         chosen["center"] = jnp.where(chosen["active"][:, None], chosen["center"], _FAR)
         return chosen
 
-    def _obstacle_gap(self, caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
+    def _obstacle_gap(self, caps: kinematics.Capsules, obstacles: dict, per_link: bool = False) -> jax.Array:
         """Clearance between every obstacle in `obstacles` (any leading shape) and the arm."""
         a = obstacles["center"] - obstacles["half_axis"]
         b = obstacles["center"] + obstacles["half_axis"]
@@ -295,7 +310,7 @@ class ArmReach(Env):
             b[None],
         )
         gap = d - caps.radius.reshape((-1,) + (1,) * (a.ndim - 1)) - obstacles["radius"][None]
-        return gap.min(axis=0)
+        return gap if per_link else gap.min(axis=0)
 
     # ------------------------------------------------------------------- API
     def reset(self, key: jax.Array, task: dict[str, jax.Array] | None = None) -> State:
@@ -370,11 +385,15 @@ class ArmReach(Env):
         dist = jnp.linalg.norm(info["target"] - ee)
         geo = {"ee": ee, "dist": dist, "table": self._table_clearance(caps)}
         if self.has_obstacles:
-            geo["per_slot"] = self._slot_clearance(caps, info["obstacles"])
+            if c.link_clearance_obs:
+                geo["per_link"] = self._link_slot_clearance(caps, info["obstacles"])
+                geo["per_slot"] = geo["per_link"].min(axis=0)
+            else:
+                geo["per_slot"] = self._slot_clearance(caps, info["obstacles"])
             geo["clearance"] = jnp.min(geo["per_slot"])
         qpos, qvel, target = phys.qpos, phys.qvel, info["target"]
         obstacles = info.get("obstacles")
-        per_slot = geo.get("per_slot")
+        per_slot, per_link = geo.get("per_slot"), geo.get("per_link")
         if self._noisy_obs and noise_key is not None:
             n = self._obs_noise
             kq, kv, kt, ko = jax.random.split(noise_key, 4)
@@ -385,7 +404,11 @@ class ArmReach(Env):
             if self.has_obstacles:
                 noise = n["obstacles"] * jax.random.normal(ko, obstacles["center"].shape)
                 obstacles = {**obstacles, "center": obstacles["center"] + noise}
-                per_slot = self._slot_clearance(caps, obstacles)
+                if c.link_clearance_obs:
+                    per_link = self._link_slot_clearance(caps, obstacles)
+                    per_slot = per_link.min(axis=0)
+                else:
+                    per_slot = self._slot_clearance(caps, obstacles)
         to_target = target - ee
         seen_dist = jnp.linalg.norm(to_target)
         mid, half_range = (self._hi + self._lo) / 2, (self._hi - self._lo) / 2
@@ -411,6 +434,9 @@ class ArmReach(Env):
                 rel[nearest] / r,
                 jnp.clip(clearance, 0.0, c.clearance_obs_scale)[None] / c.clearance_obs_scale,
             ]
+            if c.link_clearance_obs:
+                link = per_link.min(axis=1)
+                parts.append(jnp.clip(link, 0.0, c.clearance_obs_scale) / c.clearance_obs_scale)
         return jnp.concatenate(parts).astype(jnp.float32), geo
 
     def step_episode(self, state: State, action: jax.Array) -> State:
@@ -459,6 +485,11 @@ class ArmReach(Env):
             "action_rate": jnp.linalg.norm(action - state.info["prev_action"]),
             "joint_limit": near_limit.sum().astype(jnp.float32),
         }
+        if self.reward_scales["proximity"] and self.has_obstacles:
+            m = c.proximity_margin
+            terms["proximity"] = jnp.clip((m - geo["clearance"]) / m, 0.0, 1.0)
+        else:
+            terms["proximity"] = jnp.zeros(())
         if self.reward_scales["collision_horizon"]:
             remaining = (c.episode_length - state.info["step"] - 1).astype(jnp.float32)
             terms["collision_horizon"] = (

@@ -15,8 +15,11 @@ velocity_obs_scale: 5.0
 joint_limit_fraction: 0.95
 table_height: 0.0
 table_collision: true
-reward_scales: {distance: -2.0, success: 10.0, collision: -5.0, action_rate: -0.1,
-  joint_limit: -0.5, collision_horizon: 1.0}
+# collision: the horizon term charges a crash the distance penalty of the
+# steps it skips (else crashing early pays: measured, collision rate -> 1.0);
+# -20 and the proximity term make contact clearly worse than a slow reach
+reward_scales: {distance: -2.0, success: 10.0, collision: -20.0, action_rate: -0.1,
+  joint_limit: -0.5, collision_horizon: 1.0, proximity: -0.5}
 min_obstacles: 1
 max_obstacles: 3
 obstacle_radius: [0.03, 0.06]
@@ -26,4 +29,6 @@ obstacle_path_offset: 0.06
 obstacle_path_span: [0.3, 0.7]
 obstacle_margin: 0.03
 clearance_obs_scale: 0.2
+link_clearance_obs: true
+proximity_margin: 0.05
 sample_candidates: 8

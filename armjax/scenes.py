@@ -1,0 +1,155 @@
+"""Fixed held-out scene sets and their evaluation: success, collisions, clearance.
+
+    python -m armjax.scenes runs/<name> [--episodes 1000] [--seed S] [--stochastic]
+        [--set key=value ...]   # env overrides for the evaluation, e.g. perturbed dynamics
+
+A scene set is the first states of `n` episodes drawn from a seed that no
+training run uses (`HELDOUT_SEED`; training draws from PRNGKey(seed) with
+small seeds): the same seed gives the same scenes on every machine and
+backend, since scenes are drawn in JAX from the key alone. Every scene is
+played once, without auto-reset; the minimum clearance over each episode
+(the closest any link came to any obstacle) is recorded alongside the outcome.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from armjax.envs.base import Env, State
+
+HELDOUT_SEED = 7_000_001
+
+
+def scene_set(env: Env, n: int, seed: int = HELDOUT_SEED) -> State:
+    """The first states of `n` held-out episodes (the env config's own task)."""
+    return jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), n))
+
+
+def play(
+    env: Env, act: Callable[[State, jax.Array], jax.Array], scenes: State, key: jax.Array
+) -> dict[str, jax.Array]:
+    """Plays each scene once; per-episode success, collision, length, min clearance."""
+    n = scenes.obs.shape[0]
+    has_obstacles = "obstacles" in scenes.info
+    inf = jnp.full(n, jnp.inf)
+
+    def clearance(states: State) -> jax.Array:
+        if not has_obstacles:
+            return inf
+        return jax.vmap(env.clearance)(states.physics.qpos, states.info["obstacles"])
+
+    out0 = {
+        "ended": jnp.zeros(n, bool),
+        "success": jnp.zeros(n),
+        "collision": jnp.zeros(n),
+        "length": jnp.full(n, float(env.config.episode_length)),
+        "final_distance": jnp.zeros(n),
+        "min_clearance": clearance(scenes),
+    }
+
+    def body(carry, k):
+        states, out = carry
+        nxt = jax.vmap(env.step_episode)(states, act(states, k))
+        live = ~out["ended"]
+        first = (nxt.done > 0) & live
+        m = nxt.metrics
+        out = {
+            "ended": out["ended"] | first,
+            "success": jnp.where(first, m["success"], out["success"]),
+            "collision": jnp.where(first, m["collision"], out["collision"]),
+            "length": jnp.where(first, m["episode_length"], out["length"]),
+            "final_distance": jnp.where(live, m["distance"], out["final_distance"]),
+            "min_clearance": jnp.where(live, jnp.minimum(out["min_clearance"], clearance(nxt)), out["min_clearance"]),
+        }
+        states = jax.tree.map(
+            lambda new, old: jnp.where(live.reshape(live.shape + (1,) * (new.ndim - 1)), new, old), nxt, states
+        )
+        return (states, out), None
+
+    keys = jax.random.split(key, env.config.episode_length)
+    (_, out), _ = jax.lax.scan(body, (scenes, out0), keys)
+    return out
+
+
+def summarize(out: dict[str, jax.Array]) -> dict[str, Any]:
+    out = {k: np.asarray(v) for k, v in jax.device_get(out).items()}
+    c = out["min_clearance"]
+    finite = c[np.isfinite(c)]
+    summary = {
+        "episodes": int(len(c)),
+        "success_rate": float(out["success"].mean()),
+        "collision_rate": float(out["collision"].mean()),
+        "episode_length_mean": float(out["length"].mean()),
+        "final_distance_mean": float(out["final_distance"].mean()),
+    }
+    if len(finite):
+        # of the episodes that did not collide: how close they came
+        ok = finite[finite >= 0] if (finite >= 0).any() else finite
+        summary["min_clearance_percentiles_m"] = {
+            str(p): float(np.percentile(ok, p)) for p in (1, 5, 25, 50, 75)
+        }
+        summary["min_clearance_hist_cm"] = np.histogram(
+            np.clip(finite * 100, -1, 20), bins=np.arange(-1, 21, 1)
+        )[0].tolist()
+    return summary
+
+
+def evaluate_run(
+    run: Any, episodes: int = 1000, seed: int = HELDOUT_SEED, deterministic: bool = True,
+    env: Env | None = None,
+) -> dict[str, Any]:
+    """A loaded run's policy (`armjax.run.load_run`) on a held-out scene set.
+
+    `env`: evaluate in this env instead of the run's own (same observation
+    and action sizes), e.g. one with perturbed dynamics.
+    """
+    from armjax.evaluate import make_actor
+
+    env = run.env if env is None else env
+    act = make_actor(run.trainer, run.space, env, run.params, run.obs_stats, deterministic)
+    scenes = scene_set(env, episodes, seed)
+    out = jax.jit(lambda s, k: play(env, act, s, k))(scenes, jax.random.PRNGKey(seed + 1))
+    return summarize(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m armjax.scenes", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=HELDOUT_SEED)
+    p.add_argument("--stochastic", action="store_true")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="env overrides (YAML values), e.g. mass_scale=[0.7,1.3] action_delay=[2,2]")
+    args = p.parse_args(argv)
+
+    import yaml
+
+    from armjax import envs
+    from armjax.run import load_run
+
+    run = load_run(args.run_dir)
+    env = None
+    if args.set:
+        opts = dict(run.config["env"])
+        name = opts.pop("name")
+        for item in args.set:
+            k, _, v = item.partition("=")
+            opts[k] = yaml.safe_load(v)
+        physics = run.config.get("physics", {"backend": "auto"})
+        env = envs.make(name, physics=physics["backend"], constraints=physics.get("constraints", False), **opts)
+    result = evaluate_run(run, args.episodes, args.seed, not args.stochastic, env)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
