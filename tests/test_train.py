@@ -41,12 +41,20 @@ def _metrics(run_dir):
     return rows
 
 
+STEPS = f"total_env_steps={64 * 8 * 40}"
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    """One uninterrupted run, shared by the tests below: (runs_dir, stdout)."""
+    runs = tmp_path_factory.mktemp("runs")
+    return runs, _train(runs, STEPS, "run_name=full").stdout
+
+
 @pytest.mark.slow
-def test_run_directory_and_bitwise_resume_after_sigkill(tmp_path):
-    steps = f"total_env_steps={64 * 8 * 40}"
-    # the uninterrupted reference
-    out = _train(tmp_path, steps, "run_name=full")
-    assert "deterministic" in out.stdout and "compile" in out.stdout
+def test_run_directory_and_bitwise_resume_after_sigkill(reference_run):
+    tmp_path, stdout = reference_run
+    assert "deterministic" in stdout and "compile" in stdout
     full = tmp_path / "full"
     for name in ("config.yaml", "metrics.jsonl", "eval.json", "summary.json"):
         assert (full / name).exists(), name
@@ -57,7 +65,7 @@ def test_run_directory_and_bitwise_resume_after_sigkill(tmp_path):
     assert cfg["ppo"]["num_envs"] == 64 and cfg["env"]["name"] == "arm_reach"
 
     # the same run, killed with SIGKILL once a few checkpoints exist
-    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, steps, "run_name=killed"]
+    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, STEPS, "run_name=killed"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ckpts = tmp_path / "killed" / "checkpoints"
     deadline = time.time() + 120
@@ -114,10 +122,10 @@ def test_bad_cli_input_fails_with_one_clear_message(tmp_path, args, message):
 
 
 @pytest.mark.slow
-def test_evaluate_cli_and_video(tmp_path):
-    _train(tmp_path, f"total_env_steps={64 * 8 * 2}", "run_name=tiny")
-    video = tmp_path / "tiny.mp4"
-    cmd = [sys.executable, "-m", "armjax.evaluate", str(tmp_path / "tiny"), "episodes=8", "--video", str(video),
+def test_evaluate_cli_and_video(reference_run, tmp_path):
+    runs, _ = reference_run
+    video = tmp_path / "full.mp4"
+    cmd = [sys.executable, "-m", "armjax.evaluate", str(runs / "full"), "episodes=8", "--video", str(video),
            "--video-episodes", "1"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     result = json.loads(out.stdout[: out.stdout.rindex("}") + 1])
