@@ -299,3 +299,30 @@ def test_play_reports_clearance(obstacle_env):
     assert (np.asarray(out["min_clearance"]) <= np.asarray(start) + 1e-6).all()
     summary = scenes.summarize(out)
     assert summary["episodes"] == 8 and "min_clearance_percentiles_m" in summary
+
+
+# -------------------------------------------------------------- warm start
+def test_warm_start_embeds_a_reach_policy_into_the_obstacle_task(tmp_path):
+    from armjax.run import build, compose, warm_start
+
+    small = ["ppo.num_envs=8", "ppo.rollout_length=4", "ppo.num_minibatches=1", "ppo.num_epochs=1", "ppo.hidden=[16]"]
+    _, _, reach_tr = build(compose(["env=arm_reach", *small]))
+    reach = jax.jit(reach_tr.init)(jax.random.PRNGKey(0))
+    # a normalizer with real statistics, so the embedding is checked with them
+    obs = jax.random.normal(jax.random.PRNGKey(1), (64, 28)) * 2.0 + 0.5
+    reach = reach.replace(obs_stats=reach.obs_stats.update(obs))
+    (tmp_path / "reach").mkdir()
+    checkpoint.save(checkpoint.manager(tmp_path / "reach" / "checkpoints"), 1, reach)
+
+    env, _, obst_tr = build(compose(["env=arm_reach_obstacles", *small]))
+    fresh = jax.jit(obst_tr.init)(jax.random.PRNGKey(5))
+    warm = warm_start(fresh, tmp_path / "reach")
+    s = _reset(env, 6)
+    a_obst = obst_tr.policy(warm.params, warm.obs_stats, s.obs)
+    a_reach = reach_tr.policy(reach.params, reach.obs_stats, s.obs[:, :28])
+    np.testing.assert_allclose(a_obst, a_reach, atol=1e-5)
+
+    # a network of another width is an error naming the parameter
+    _, _, wide = build(compose(["env=arm_reach_obstacles", *small[:-1], "ppo.hidden=[32]"]))
+    with pytest.raises(ValueError, match="shape"):
+        warm_start(jax.jit(wide.init)(jax.random.PRNGKey(0)), tmp_path / "reach")

@@ -159,6 +159,10 @@ class ArmReach(Env):
             [b != first_moving for b in self.chain.capsule_body], bool
         )
         self.reward_scales = {**{k: 0.0 for k in DEFAULT_REWARD_SCALES}, **config.reward_scales}
+        optional = {"proximity": self.has_obstacles, "collision_horizon": True}
+        self._terms = tuple(
+            k for k in DEFAULT_REWARD_SCALES if k not in optional or (optional[k] and self.reward_scales[k])
+        )
         self.dynamics = robust.Dynamics(self.model, config)
         self._delay = robust.check_delay(config.action_delay)
         self._obs_noise = robust.check_obs_noise(config.obs_noise)
@@ -356,7 +360,7 @@ class ArmReach(Env):
             info["obs_history"] = jnp.broadcast_to(frame, (c.history - 1, frame.shape[0]))
             obs, _ = robust.push_history(info["obs_history"], frame)
         zero = jnp.zeros(())
-        metrics = {f"reward/{k}": zero for k in self.reward_scales}
+        metrics = {f"reward/{k}": zero for k in self._terms}
         metrics.update(
             distance=jnp.linalg.norm(ee - target),
             success=zero,
@@ -485,18 +489,16 @@ class ArmReach(Env):
             "action_rate": jnp.linalg.norm(action - state.info["prev_action"]),
             "joint_limit": near_limit.sum().astype(jnp.float32),
         }
-        if self.reward_scales["proximity"] and self.has_obstacles:
+        # the optional terms exist only when switched on, so that they cost
+        # nothing (not even a logged zero per env and step) otherwise
+        if "proximity" in self._terms:
             m = c.proximity_margin
             terms["proximity"] = jnp.clip((m - geo["clearance"]) / m, 0.0, 1.0)
-        else:
-            terms["proximity"] = jnp.zeros(())
-        if self.reward_scales["collision_horizon"]:
+        if "collision_horizon" in self._terms:
             remaining = (c.episode_length - state.info["step"] - 1).astype(jnp.float32)
             terms["collision_horizon"] = (
                 collided * remaining * geo["dist"] * self.reward_scales["distance"]
             )
-        else:
-            terms["collision_horizon"] = jnp.zeros(())
         terms = {k: v * self.reward_scales[k] for k, v in terms.items()}
         reward = sum(terms.values())
         reward = jnp.where(diverged, 0.0, reward)
