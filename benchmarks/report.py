@@ -201,6 +201,18 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
     for name, doc in thr.items():
         lines += [f"### {name}", "", machine_line(doc), ""]
         lines += table(doc["rows"], THROUGHPUT_COLS) + [""]
+    solves = {k: v for k, v in docs.items() if k.startswith("time_to_solve")}
+    if solves:
+        lines += ["## Time to 98% deterministic success (arm_reach)", "",
+                  "Compilation + training wall-clock until a deterministic evaluation on 1000 fresh "
+                  "episodes reaches 98%; medians over seeds (`benchmarks/time_to_solve.py`).", ""]
+    for name, doc in solves.items():
+        summary = doc.get("summary") or []
+        summary = summary if isinstance(summary, list) else [summary]
+        lines += [f"### {name}", "", machine_line(doc), ""]
+        lines += table(summary, [c for c in ("cache", "physics", "num_envs", "seeds_solved", "median_time_to_solve_s",
+                                             "median_env_steps_to_solve", "median_compile_s") if any(c in r for r in summary)])
+        lines += [""]
     if not docs:
         lines += ["No results files found.", ""]
     if skipped:
