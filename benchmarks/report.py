@@ -85,7 +85,7 @@ def throughput_series(docs: dict[str, dict]) -> dict[str, list[tuple[int, float]
         tag = name.split("-", 1)[1] if "-" in name else name
         kind = name.split("-", 1)[0]
         for r in doc["rows"]:
-            n, sps = r.get("num_envs"), r.get("env_steps_per_s")
+            n, sps = r.get("num_envs"), r.get("env_steps_per_s") or r.get("train_steps_per_s")
             if n is None or sps is None:
                 continue
             backend = r.get("backend") or r.get("physics") or "?"
