@@ -1,8 +1,10 @@
 # python train.py env=arm_reach [group=option ...] [key=value ...]
 defaults:
+  # an env config may override the curriculum and ppo defaults, which Hydra
+  # allows only for groups listed before it
   - curriculum: none
-  - env: arm_reach
   - ppo: arm_reach
+  - env: arm_reach
   - physics: auto
   - action_space: continuous
   - _self_

@@ -1,6 +1,7 @@
 # Reach among 1-3 obstacles; a collision ends the episode
 defaults:
   - override /curriculum@_global_.curriculum: obstacles
+  - override /ppo@_global_.ppo: arm_reach_obstacles
 name: arm_reach_obstacles
 scene: scene_reach
 ctrl_dt: 0.02

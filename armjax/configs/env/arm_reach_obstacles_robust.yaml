@@ -3,6 +3,7 @@
 # and observation noise, two stacked observation frames
 defaults:
   - override /curriculum@_global_.curriculum: obstacles
+  - override /ppo@_global_.ppo: arm_reach_obstacles
 name: arm_reach_obstacles_robust
 scene: scene_reach
 ctrl_dt: 0.02

@@ -1,0 +1,27 @@
+# PPO for the obstacle tasks: arm_reach's settings with 128-128 trunks.
+# Measured on the 2-core CPU (seed 0, shipped env config, no curriculum):
+# 64-64 trunks reach ~88% training success after 6M env steps and stall
+# near 92%; 128-128 pass 95% after 3M. Avoiding obstacles with every link
+# is a harder function of the observation than reaching is.
+num_envs: 1024
+rollout_length: 16
+num_epochs: 4
+num_minibatches: 8
+learning_rate: 1.0e-3
+anneal_lr: false
+gamma: 0.99
+gae_lambda: 0.95
+clip_eps: 0.2
+value_clip_eps: null
+value_coef: 0.5
+entropy_coef: 0.0
+max_grad_norm: 0.5
+hidden: [128, 128]
+activation: tanh
+shared_trunk: false
+normalize_observations: true
+normalize_advantages: true
+reward_scaling: false
+bootstrap_truncation: true
+max_reset_fraction: 0.0625
+ratio: joint
