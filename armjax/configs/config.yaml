@@ -1,13 +1,15 @@
 # python train.py env=arm_reach [group=option ...] [key=value ...]
 defaults:
-  # an env config may override the curriculum and ppo defaults, which Hydra
-  # allows only for groups listed before it
+  # _self_ first: a task's env config may set run-level keys (the obstacle
+  # tasks set their own total_env_steps) and override the curriculum and ppo
+  # defaults, which Hydra allows only for groups listed before it; the
+  # command line still overrides everything
+  - _self_
   - curriculum: none
   - ppo: arm_reach
   - env: arm_reach
   - physics: auto
   - action_space: continuous
-  - _self_
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
 
