@@ -3,8 +3,8 @@
     python benchmarks/action_spaces.py                          # all spaces, 3 seeds
     python benchmarks/action_spaces.py --spaces continuous multi_discrete --steps 1e6
 
-For each space, `--seeds` trainers run in one `jax.vmap` over keys of
-`trainer.train` (`--envs` arms each, `--steps` env steps each). Reported:
+For each space, `--seeds` trainers run in one `jax.vmap` of
+`trainer.iterate` over per-seed initial states (`--envs` arms each, `--steps` env steps each). Reported:
 final deterministic success (the mode policy on `--episodes` fresh episodes
 per seed, one episode each), env steps until the training success rate
 (3-iteration moving average) first reaches 90% and 98% (mean over seeds;
@@ -16,9 +16,8 @@ from __future__ import annotations
 
 import os
 
-# XLA's multi-threaded Eigen deadlocked here on vmapped seeds × ≥1536 envs
-# with the MuJoCo host callback (init never returned, no CPU used); the
-# single-threaded path is as fast for these small matrices
+# fewer threads contending in XLA's pool (see run_space for the deadlock it
+# made more likely); single-threaded Eigen is as fast for these small matrices
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
 import argparse
@@ -67,9 +66,15 @@ def run_space(env, name: str, cfg: PPOConfig, seeds: int, episodes: int) -> tupl
     trainer = make_train(env, space, cfg)
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
     t0 = time.perf_counter()
-    train = jax.jit(jax.vmap(trainer.train)).lower(keys).compile()
+    # seeds are initialized one by one and stacked: under vmap, the batched QR
+    # of the orthogonal initializers (jaxlib's LAPACK ParallelBatchMap)
+    # deadlocked on this 2-core machine's XLA thread pool
+    init = jax.jit(trainer.init)
+    state = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *[init(k) for k in keys])
+    iterate = jax.jit(jax.vmap(lambda s: trainer.iterate(s, cfg.num_iterations)))
+    iterate = iterate.lower(state).compile()
     compile_s = time.perf_counter() - t0
-    state, metrics = train(keys)
+    state, metrics = iterate(state)
     jax.block_until_ready(metrics)
     train_s = time.perf_counter() - t0 - compile_s
 
@@ -133,6 +138,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--physics", default="mujoco")
     p.add_argument("--tag", default=None, help="results file tag (default: the machine)")
     p.add_argument("--no-plot", action="store_true")
+    p.add_argument("--update", action="store_true",
+                   help="replace only these spaces' rows in the existing results file")
     p.add_argument("--worker", type=Path, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
 
@@ -162,6 +169,15 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(result["row"])
         curves[name] = result["curve"]
         print_table([result["row"]], header=i == 0)
+    if args.update:
+        from benchmarks.common import machine_tag
+
+        old = json.loads((RESULTS_DIR / f"action_spaces-{args.tag or machine_tag()}.json").read_text())
+        fresh = {r["space"]: r for r in rows}
+        rows = [fresh.pop(r["space"], r) for r in old["rows"]] + list(fresh.values())
+        curves = {**old["curves"], **curves}
+        order = [r["space"] for r in rows]
+        curves = {n: curves[n] for n in order if n in curves}
     config = {"env": "arm_reach", "physics": args.physics, "seeds": args.seeds,
               "eval_episodes": args.episodes, "ppo": dataclasses.asdict(cfg)}
     write_results("action_spaces", rows, config, tag=args.tag, curves=curves)
