@@ -89,9 +89,9 @@ def test_task_parameters_set_the_scene_and_survive_auto_reset(obstacle_env):
 def test_curriculum_state_is_checkpointed(tmp_path):
     from armjax.run import build, compose
 
-    cfg = compose(["env=arm_reach_obstacles", "ppo.num_envs=16", "ppo.rollout_length=4",
+    cfg = compose(["env=arm_reach_obstacles", "curriculum=obstacles", "ppo.num_envs=16", "ppo.rollout_length=4",
                    "ppo.num_minibatches=1", "ppo.num_epochs=1", "ppo.hidden=[8]"])
-    assert cfg["curriculum"]["stages"]  # the obstacle task ships with a curriculum
+    assert cfg["curriculum"]["stages"]
     env, space, trainer = build(cfg)
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     state = state.replace(curriculum=state.curriculum.replace(stage=jnp.asarray(2, jnp.int32)))
