@@ -94,15 +94,16 @@ def test_curriculum_state_is_checkpointed(tmp_path):
     assert cfg["curriculum"]["stages"]
     env, space, trainer = build(cfg)
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
-    state = state.replace(curriculum=state.curriculum.replace(stage=jnp.asarray(2, jnp.int32)))
+    # stage 1 of curriculum/obstacles.yaml: one or two obstacles
+    state = state.replace(curriculum=state.curriculum.replace(stage=jnp.asarray(1, jnp.int32)))
     state, m = jax.jit(trainer.iterate, static_argnums=1)(state, 1)
-    assert float(m["curriculum/stage"][0]) == 2.0
+    assert float(m["curriculum/stage"][0]) == 1.0
     np.testing.assert_array_equal(state.env_state.info["task"]["max_obstacles"], 2)
     mngr = checkpoint.manager(tmp_path / "ck")
     checkpoint.save(mngr, 1, state)
     template = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     restored = checkpoint.restore(mngr, template)
-    assert int(restored.curriculum.stage) == 2
+    assert int(restored.curriculum.stage) == 1
 
 
 # ----------------------------------------------------- domain randomization
