@@ -314,7 +314,7 @@ class ToyReach(Env):
         d = target - ee
         return jnp.concatenate([q, jnp.zeros(6), ee, target, d, jnp.linalg.norm(d)[None], prev])
 
-    def reset(self, key):
+    def reset(self, key, task=None):
         k1, k2 = jax.random.split(key)
         q = jax.random.uniform(k1, (6,), minval=-0.5, maxval=0.5)
         target = self.chain.ee_pos(jax.random.uniform(k2, (6,), minval=-1.0, maxval=1.0))
