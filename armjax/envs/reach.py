@@ -102,7 +102,7 @@ TARGET_REGIONS = ("home", "full")
 # without them the config's values are used as Python constants
 TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_offset", "target_range")
 SLOT_COUNT = 3  # obstacle slots in scene_reach.xml
-_FAR = jnp.array([0.0, 0.0, -10.0])
+_FAR = np.array([0.0, 0.0, -10.0], np.float32)  # numpy: importing must not touch a device
 
 
 def _first_valid(valid: jax.Array, candidates: Any) -> Any:
