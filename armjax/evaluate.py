@@ -29,14 +29,20 @@ def rollout_episodes(
     episodes: int,
     *,
     record: bool = False,
+    states: State | None = None,
+    track_min: Callable[[State], jax.Array] | None = None,
 ) -> tuple[dict[str, jax.Array], Any]:
     """Runs one episode in each of `episodes` envs; `act(states, key) -> env actions`.
 
     Returns per-episode outcomes (success, collision, final distance, length,
     return) and, with `record`, the (T, N) qpos/target trajectory for rendering.
+    Given `states`, those episodes are played (then `key` drives the actions
+    alone); `track_min(states) -> (N,)` adds its minimum over each episode as
+    `outcome["min_tracked"]`.
     """
-    k_reset, k_act = jax.random.split(key)
-    states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
+    if states is None:
+        k_reset, key = jax.random.split(key)
+        states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
     horizon = env.config.episode_length
     zeros = jnp.zeros(episodes)
     outcome = {
@@ -47,9 +53,12 @@ def rollout_episodes(
         "length": zeros,
         "return": zeros,
     }
+    if track_min is not None:
+        outcome["min_tracked"] = track_min(states)
 
     def body(carry, k):
         states, out = carry
+        prev = out
         nxt = jax.vmap(env.step_episode)(states, act(states, k))
         first = (nxt.done > 0) & ~out["ended"]
         live = ~out["ended"]
@@ -62,6 +71,8 @@ def rollout_episodes(
             "length": jnp.where(first, m["episode_length"], out["length"]),
             "return": out["return"] + jnp.where(live, nxt.reward, 0.0),
         }
+        if track_min is not None:
+            out["min_tracked"] = jnp.where(live, jnp.minimum(prev["min_tracked"], track_min(nxt)), prev["min_tracked"])
         # finished episodes are frozen where they ended
         states = jax.tree.map(
             lambda new, old: jnp.where(
@@ -73,7 +84,7 @@ def rollout_episodes(
         trace = (states.physics.qpos, states.info["target"]) if record else None
         return (states, out), trace
 
-    (states, out), trace = jax.lax.scan(body, (states, outcome), jax.random.split(k_act, horizon))
+    (states, out), trace = jax.lax.scan(body, (states, outcome), jax.random.split(key, horizon))
     if record:
         obstacles = states.info.get("obstacles")
         trace = {"qpos": trace[0], "target": trace[1], "obstacles": obstacles}

@@ -37,6 +37,8 @@ def play(
     env: Env, act: Callable[[State, jax.Array], jax.Array], scenes: State, key: jax.Array
 ) -> dict[str, jax.Array]:
     """Plays each scene once; per-episode success, collision, length, min clearance."""
+    from armjax.evaluate import rollout_episodes
+
     n = scenes.obs.shape[0]
     has_obstacles = "obstacles" in scenes.info
     inf = jnp.full(n, jnp.inf)
@@ -46,36 +48,8 @@ def play(
             return inf
         return jax.vmap(env.clearance)(states.physics.qpos, states.info["obstacles"])
 
-    out0 = {
-        "ended": jnp.zeros(n, bool),
-        "success": jnp.zeros(n),
-        "collision": jnp.zeros(n),
-        "length": jnp.full(n, float(env.config.episode_length)),
-        "final_distance": jnp.zeros(n),
-        "min_clearance": clearance(scenes),
-    }
-
-    def body(carry, k):
-        states, out = carry
-        nxt = jax.vmap(env.step_episode)(states, act(states, k))
-        live = ~out["ended"]
-        first = (nxt.done > 0) & live
-        m = nxt.metrics
-        out = {
-            "ended": out["ended"] | first,
-            "success": jnp.where(first, m["success"], out["success"]),
-            "collision": jnp.where(first, m["collision"], out["collision"]),
-            "length": jnp.where(first, m["episode_length"], out["length"]),
-            "final_distance": jnp.where(live, m["distance"], out["final_distance"]),
-            "min_clearance": jnp.where(live, jnp.minimum(out["min_clearance"], clearance(nxt)), out["min_clearance"]),
-        }
-        states = jax.tree.map(
-            lambda new, old: jnp.where(live.reshape(live.shape + (1,) * (new.ndim - 1)), new, old), nxt, states
-        )
-        return (states, out), None
-
-    keys = jax.random.split(key, env.config.episode_length)
-    (_, out), _ = jax.lax.scan(body, (scenes, out0), keys)
+    out, _ = rollout_episodes(env, act, key, n, states=scenes, track_min=clearance)
+    out["min_clearance"] = out.pop("min_tracked")
     return out
 
 
