@@ -163,6 +163,10 @@ class Chain:
     def ee_and_capsules(self, qpos: jax.Array) -> tuple[jax.Array, Capsules]:
         """Both at once, sharing one pass over the chain."""
         pos, rot = self._poses(qpos)
+        leaves, tree = jax.tree.flatten((pos, rot))
+        traced = jax.lax.optimization_barrier([l for l in leaves if not isinstance(l, float)])
+        it = iter(traced)
+        pos, rot = jax.tree.unflatten(tree, [l if isinstance(l, float) else next(it) for l in leaves])
         ee = _stack_vec(self._point(pos, rot, self.site_body, self.site_pos))
         a, b = [], []
         for i, body in enumerate(self.capsule_body):

@@ -5,7 +5,8 @@
 
 For each backend and env count: a jitted `lax.scan` of `--steps` control steps
 of `vector_step` (the path the trainer uses: `vmap(env.step)` with compacted
-auto-reset) under uniform random actions: physics, kinematics, reward, resets. The raw row steps
+auto-reset) under uniform random actions (drawn before timing, as the raw
+row's are): physics, kinematics, reward, resets. The raw row steps
 the same prepared model with `mujoco.batch.Batch` in a plain Python loop: the
 physical limit for the CPU path. The two are timed alternately, `--repeats`
 times each; figures are medians, and `ratio_to_raw` is the median of the
@@ -49,26 +50,29 @@ def raw_batch_runner(env, num_envs: int, steps: int):
 
 def env_runner(env, num_envs: int, steps: int):
     """(compiled rollout callable, compile seconds) for the training path:
-    `vector_step` under `lax.scan`, random actions."""
+    `vector_step` under `lax.scan`, random actions drawn before timing (as
+    the raw row's are), so both sides time stepping alone."""
     max_resets = max(1, num_envs // 16)
 
-    def rollout(state, key):
-        def body(s, k):
-            a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0)
+    def rollout(state, actions):
+        def body(s, a):
             return vector_step(env, s, a, max_resets), None
 
-        state, _ = jax.lax.scan(body, state, jax.random.split(key, steps))
+        state, _ = jax.lax.scan(body, state, actions)
         return state
 
+    # the same actions every repeat, as the raw row; the states differ anyway
+    actions = jax.random.uniform(
+        jax.random.PRNGKey(1), (steps, num_envs, env.action_size), minval=-1.0, maxval=1.0
+    )
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
     t0 = time.perf_counter()
-    compiled = jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile()
+    compiled = jax.jit(rollout).lower(state, actions).compile()
     compile_s = time.perf_counter() - t0
-    box = {"state": state, "i": 0}
+    box = {"state": state}
 
     def run():
-        box["i"] += 1
-        box["state"] = jax.block_until_ready(compiled(box["state"], jax.random.PRNGKey(box["i"])))
+        box["state"] = jax.block_until_ready(compiled(box["state"], actions))
 
     run()  # warm-up
     return run, compile_s

@@ -94,6 +94,32 @@ def test_nested_vmap_reaches_the_host_as_one_batch():
     np.testing.assert_array_equal(out.obs.reshape(seeds * n, -1), flat.obs)
 
 
+def test_host_call_matches_pure_callback(monkeypatch):
+    """The host-step primitive and the public `pure_callback` path it
+    replaces give the same arms, batched (one axis unbatched) and with
+    per-arm model fields."""
+    from armjax.physics import mujoco_batch
+
+    env = envs.make("arm_reach", physics="mujoco")
+    ph = env.physics
+    q = jnp.tile(env._home, (4, 1)) + jnp.linspace(-0.2, 0.2, 4)[:, None]
+    v = jnp.zeros((4, 6))
+    c = env._home + 0.3
+    gains = {"actuator_gainprm": jnp.asarray(np.tile(ph.model.actuator_gainprm, (4, 1, 1)) * 0.9)}
+
+    def run():
+        a = jax.jit(jax.vmap(ph.step, in_axes=(0, 0, None)))(q, v, c)
+        b = jax.jit(jax.vmap(lambda q, v, f: ph.step(q, v, c, f)))(q, v, gains)
+        return a, b
+
+    fast = run()
+    monkeypatch.setattr(mujoco_batch, "_host_step_p", None)
+    slow = run()
+    for x, y in zip(jax.tree.leaves(fast), jax.tree.leaves(slow)):
+        np.testing.assert_array_equal(x, y)
+    assert not np.allclose(fast[0][0], fast[1][0])  # the gains mattered
+
+
 @pytest.mark.mjx
 def test_backends_agree_on_a_trajectory():
     """Same MJCF, same random actions, 50 control steps: MuJoCo C (float64

@@ -10,6 +10,7 @@ ended, so PPO can bootstrap from it on truncation.
 from __future__ import annotations
 
 import abc
+import functools
 from typing import Any
 
 import jax
@@ -96,11 +97,12 @@ def _swap_in(state: State, fresh: State, ended: jax.Array, key: jax.Array) -> St
 def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | None = None) -> State:
     """`vmap(env.step)` over a (N,) batch, resetting only the envs that ended.
 
-    Bitwise the same as `jax.vmap(env.step)`, but cheaper: a fresh episode is
-    drawn only for the (at most `max_resets`) environments whose episode
-    ended, gathered into a compact batch, instead of for all N and then
-    discarded. Steps where more than `max_resets` episodes end at once (e.g.
-    synchronized time limits) take the full path.
+    Bitwise the same as `jax.vmap(env.step)`, but cheaper: fresh episodes are
+    drawn only for the environments whose episode ended, gathered into a
+    compact batch, instead of for all N and then discarded. The compact batch
+    has one of a few static sizes (none, `max_resets` / 8, `max_resets`); a
+    step where more than `max_resets` episodes end at once (e.g. synchronized
+    time limits) takes the full path.
     """
     states = jax.vmap(env.step_episode)(states, actions)
     ended = states.done.astype(bool)
@@ -114,8 +116,11 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
     if max_resets is None or max_resets >= n:
         return everything(states)
 
-    def compact(states: State) -> State:
-        idx = jnp.nonzero(ended, size=max_resets, fill_value=n)[0]
+    def nothing(states: State) -> State:
+        return states.replace(info={**states.info, "final_obs": states.obs})
+
+    def compact(size: int, states: State) -> State:
+        idx = jnp.nonzero(ended, size=size, fill_value=n)[0]
         safe = jnp.minimum(idx, n - 1)
         keys = jax.vmap(jax.random.split)(states.info["rng"][safe])
         fresh = jax.vmap(env.reset)(keys[:, 1], jax.tree.map(lambda x: x[safe], task))
@@ -130,5 +135,9 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
         merged = states.replace(physics=full[0], obs=full[1], info=full[2])
         return _swap_in(states, merged, ended, full[2]["rng"])
 
-    return jax.lax.cond(ended.sum() <= max_resets, compact, everything, states)
-
+    sizes = sorted({max(1, max_resets // 8), max_resets})
+    branches = [nothing] + [functools.partial(compact, k) for k in sizes] + [everything]
+    count = ended.sum()
+    # the smallest branch that holds every ended episode
+    tier = jnp.sum(count > jnp.asarray([0] + sizes))
+    return jax.lax.switch(tier, branches, states)

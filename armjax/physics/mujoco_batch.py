@@ -90,24 +90,72 @@ class MujocoBatchPhysics:
         ctrl: jax.Array,
         model_fields: dict[str, jax.Array] | None = None,
     ) -> tuple[jax.Array, jax.Array]:
-        out_type = (
-            jax.ShapeDtypeStruct(qpos.shape, jnp.float32),
-            jax.ShapeDtypeStruct(qvel.shape, jnp.float32),
-        )
         fields = check_fields(model_fields)
-        if not fields:
+        names = tuple(sorted(fields))
+        args = (qpos, qvel, ctrl, *(fields[k] for k in names))
+        if _host_step_p is None:  # this JAX lacks the lowering hook: the public API
+            out_type = (
+                jax.ShapeDtypeStruct(qpos.shape, jnp.float32),
+                jax.ShapeDtypeStruct(qvel.shape, jnp.float32),
+            )
             # expand_dims: nested vmaps (seeds × envs) arrive as one host call
             # with all batch axes in front, which becomes one MuJoCo batch.
             return jax.pure_callback(
-                self.step_numpy, out_type, qpos, qvel, ctrl, vmap_method="expand_dims"
+                functools.partial(self._step_host, names), out_type, *args, vmap_method="expand_dims"
             )
-        names = tuple(sorted(fields))
-        return jax.pure_callback(
-            functools.partial(self._step_host, names),
-            out_type,
-            qpos,
-            qvel,
-            ctrl,
-            *(fields[k] for k in names),
-            vmap_method="expand_dims",
-        )
+        return tuple(_host_step_p.bind(*args, physics=self, names=names))
+
+
+# --- the host call as a primitive of its own ---------------------------------
+# `jax.pure_callback` device_puts every operand before calling back, which on
+# the CPU costs as much per control step as the physics of ~30 arms. This
+# primitive hands the host function XLA's buffers as NumPy arrays directly.
+# It batches like pure_callback's vmap_method="expand_dims": every batch axis
+# is moved to the front, so nested vmaps reach the host as one MuJoCo batch.
+
+
+def _abstract_eval(*avals, physics: MujocoBatchPhysics, names: tuple[str, ...]):
+    m = physics.model
+    lead = np.broadcast_shapes(*(a.shape[:-1] for a in avals[:3]))
+    for aval, k in zip(avals[3:], names):
+        base = getattr(m, k).shape
+        lead = np.broadcast_shapes(lead, aval.shape[: aval.ndim - len(base)])
+    return (
+        jax.core.ShapedArray(lead + (m.nq,), jnp.float32),
+        jax.core.ShapedArray(lead + (m.nv,), jnp.float32),
+    )
+
+
+def _lowering(ctx, *operands, physics: MujocoBatchPhysics, names: tuple[str, ...]):
+    def host(*arrays):
+        return physics._step_host(names, *arrays)
+
+    results, _, _ = _emit_python_callback(
+        ctx, host, None, list(operands), ctx.avals_in, ctx.avals_out,
+        has_side_effect=False, returns_token=False,
+    )
+    return results
+
+
+def _batch(args, dims, *, physics: MujocoBatchPhysics, names: tuple[str, ...]):
+    args = [jnp.expand_dims(x, 0) if d is None else jnp.moveaxis(x, d, 0) for x, d in zip(args, dims)]
+    return _host_step_p.bind(*args, physics=physics, names=names), (0, 0)
+
+
+try:
+    from jax.extend.core import Primitive
+    from jax.interpreters import batching, mlir
+    from jax.interpreters.mlir import emit_python_callback as _emit_python_callback
+except ImportError:  # pragma: no cover - depends on the JAX release
+    _host_step_p = None
+else:
+    _host_step_p = Primitive("mujoco_batch_step")
+    _host_step_p.multiple_results = True
+    _host_step_p.def_abstract_eval(_abstract_eval)
+    _host_step_p.def_impl(
+        lambda *args, physics, names: jax.jit(
+            lambda *a: _host_step_p.bind(*a, physics=physics, names=names)
+        )(*args)
+    )
+    mlir.register_lowering(_host_step_p, _lowering)
+    batching.primitive_batchers[_host_step_p] = _batch
