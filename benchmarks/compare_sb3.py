@@ -15,6 +15,9 @@ Both trainers run in this process, one after the other, on the same task:
   update sees the same samples as armjax's (n_envs × n_steps = 16384, 8
   minibatches, 4 epochs) with the same lr, γ, λ, clip, value coef, grad-norm.
   torch runs one thread (`--torch-threads`), the fastest setting on 2 cores.
+  `--sb3-recipe tutorial` instead runs SB3 the way the seed write-up and
+  SB3's defaults do: 2048-step rollouts per env, 10 epochs of 256-sample
+  minibatches, lr 3e-4 (more gradient steps per sample, hence slower).
 * raw: `mujoco.batch.Batch` stepping the same model at both env counts, the
   physics ceiling.
 
@@ -35,7 +38,7 @@ import numpy as np
 
 # runnable as a script from the repo root as well as with -m
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from benchmarks.common import print_table, write_results
+from benchmarks.common import machine_tag, print_table, write_results
 from benchmarks.trainers import MIN_EPISODES, TARGET, Run, load_average, run_armjax
 
 ARMJAX_CFG = dict(
@@ -102,6 +105,19 @@ def make_sb3_vec_env(num_envs: int, env_name: str, seed: int):
     return ArmjaxSB3VecEnv()
 
 
+SB3_RECIPES = ("matched", "tutorial")
+
+
+def sb3_hyperparameters(recipe: str, n_envs: int, samples: int) -> dict[str, Any]:
+    """SB3 PPO settings: `matched` to armjax's update, or the `tutorial` recipe."""
+    common = dict(gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5)
+    if recipe == "matched":
+        return dict(learning_rate=1e-3, n_steps=samples // n_envs, batch_size=samples // 8, n_epochs=4, **common)
+    if recipe == "tutorial":
+        return dict(learning_rate=3e-4, n_steps=2048, batch_size=256, n_epochs=10, **common)
+    raise ValueError(f"--sb3-recipe {recipe!r}; choose one of {SB3_RECIPES}")
+
+
 def run_sb3(args) -> Run:
     import torch
     from stable_baselines3 import PPO
@@ -113,9 +129,9 @@ def run_sb3(args) -> Run:
     torch.set_num_threads(args.torch_threads)
     t0 = time.perf_counter()
     n = args.sb3_envs
-    n_steps = args.sb3_samples // n
+    hp = sb3_hyperparameters(args.sb3_recipe, n, args.sb3_samples)
     venv = VecNormalize(make_sb3_vec_env(n, args.env, args.seed), norm_obs=True, norm_reward=False, gamma=0.99)
-    run = Run("sb3", n, "mujoco")
+    run = Run(f"sb3 ({args.sb3_recipe})", n, "mujoco")
     run.extra["torch_threads"] = torch.get_num_threads()
 
     class SuccessLog(BaseCallback):
@@ -148,16 +164,7 @@ def run_sb3(args) -> Run:
     model = PPO(
         "MlpPolicy",
         venv,
-        learning_rate=1e-3,
-        n_steps=n_steps,
-        batch_size=args.sb3_samples // 8,
-        n_epochs=4,
-        gamma=0.99,
-        gae_lambda=0.95,
-        clip_range=0.2,
-        ent_coef=0.0,
-        vf_coef=0.5,
-        max_grad_norm=0.5,
+        **hp,
         policy_kwargs=dict(net_arch=dict(pi=[256, 128], vf=[256, 128]), activation_fn=torch.nn.Tanh),
         device="cpu",
         seed=args.seed,
@@ -171,9 +178,7 @@ def run_sb3(args) -> Run:
     run.env_steps = float(model.num_timesteps)
     run.compile_s = 0.0  # nothing compiled on the torch side
     run.extra["config"] = dict(
-        n_envs=n, n_steps=n_steps, batch_size=args.sb3_samples // 8, n_epochs=4, learning_rate=1e-3,
-        gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5,
-        net_arch="pi=[256,128], vf=[256,128], tanh", normalize="VecNormalize(norm_obs)",
+        n_envs=n, **hp, net_arch="pi=[256,128], vf=[256,128], tanh", normalize="VecNormalize(norm_obs)",
     )
     run.notes = "stopped at budget" if run.time_to()[0] is None else ""
     venv.close()
@@ -208,6 +213,7 @@ def main() -> None:
     p.add_argument("--sb3-samples", type=int, default=16384, help="samples per SB3 update (n_envs × n_steps)")
     p.add_argument("--sb3-budget", type=float, default=600.0, help="wall seconds")
     p.add_argument("--sb3-max-steps", type=int, default=20_000_000)
+    p.add_argument("--sb3-recipe", default="matched", choices=SB3_RECIPES)
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--skip-sb3", action="store_true")
     p.add_argument("--tag", default=None)
@@ -221,7 +227,7 @@ def main() -> None:
     if not args.skip_sb3:
         runs.append(run_sb3(args))
     rows = [r.row() for r in runs]
-    by = {r["trainer"]: r for r in rows}
+    by = {r["trainer"].split(" ")[0]: r for r in rows}
     if "sb3" in by:
         a, s = by["armjax"], by["sb3"]
         key = f"time_to_{int(TARGET * 100)}_s"
@@ -236,7 +242,7 @@ def main() -> None:
         "compare_sb3",
         rows + raw,
         {"args": vars(args), "armjax": ARMJAX_CFG, "target": TARGET, "min_episodes": MIN_EPISODES},
-        tag=args.tag,
+        tag=args.tag or (None if args.sb3_recipe == "matched" else f"{machine_tag()}-{args.sb3_recipe}"),
         curves={r.trainer: r.record() for r in runs},
         load_average={"before": load_before, "after": load_average()},
     )
