@@ -94,6 +94,42 @@ def evaluate_run(
     return summarize(out)
 
 
+# the evaluation conditions of the robustness table: dynamics the policy was
+# not trained on (masses ±30%, two steps of latency, sensor and action noise),
+# and the nominal arm with every sim-to-real option off
+PERTURBED: dict[str, Any] = {
+    "mass_scale": (0.7, 1.3),
+    "damping_scale": None,
+    "armature_scale": None,
+    "gain_scale": None,
+    "action_delay": (2, 2),
+    "action_noise": 0.05,
+    "obs_noise": {"qpos": 0.005, "qvel": 0.05, "target": 0.005, "obstacles": 0.005},
+}
+NOMINAL: dict[str, Any] = {
+    "mass_scale": None,
+    "damping_scale": None,
+    "armature_scale": None,
+    "gain_scale": None,
+    "action_delay": (0, 0),
+    "action_noise": 0.0,
+    "obs_noise": {"qpos": 0.0, "qvel": 0.0, "target": 0.0, "obstacles": 0.0},
+}
+
+
+def env_like(run: Any, **overrides: Any) -> Env:
+    """The run's own env (task, observation layout, backend) with `overrides`."""
+    from armjax import envs
+
+    opts = dict(run.config["env"])
+    name = opts.pop("name")
+    physics = run.config.get("physics", {"backend": "auto"})
+    return envs.make(
+        name, physics=physics["backend"], constraints=physics.get("constraints", False),
+        **{**opts, **overrides},
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m armjax.scenes", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -107,19 +143,16 @@ def main(argv: list[str] | None = None) -> int:
 
     import yaml
 
-    from armjax import envs
     from armjax.run import load_run
 
     run = load_run(args.run_dir)
     env = None
     if args.set:
-        opts = dict(run.config["env"])
-        name = opts.pop("name")
+        overrides = {}
         for item in args.set:
             k, _, v = item.partition("=")
-            opts[k] = yaml.safe_load(v)
-        physics = run.config.get("physics", {"backend": "auto"})
-        env = envs.make(name, physics=physics["backend"], constraints=physics.get("constraints", False), **opts)
+            overrides[k] = yaml.safe_load(v)
+        env = env_like(run, **overrides)
     result = evaluate_run(run, args.episodes, args.seed, not args.stochastic, env)
     print(json.dumps(result, indent=2))
     return 0

@@ -302,6 +302,23 @@ def test_play_reports_clearance(obstacle_env):
     assert summary["episodes"] == 8 and "min_clearance_percentiles_m" in summary
 
 
+def test_env_like_applies_the_evaluation_conditions():
+    """The robustness table's perturbed env keeps the run's observation layout
+    and turns on exactly the perturbations it names."""
+    import types
+
+    from armjax.run import compose
+
+    cfg = compose(["env=arm_reach_obstacles_robust", "physics=mujoco"])
+    run = types.SimpleNamespace(config=cfg)
+    perturbed = scenes.env_like(run, **scenes.PERTURBED)
+    nominal = scenes.env_like(run, **scenes.NOMINAL)
+    assert perturbed.observation_size == nominal.observation_size  # history kept
+    assert perturbed.config.action_delay == (2, 2) and nominal.config.action_delay == (0, 0)
+    assert perturbed.config.mass_scale == (0.7, 1.3) and nominal.config.mass_scale is None
+    assert not nominal.dynamics.enabled and nominal.config.obs_noise["qpos"] == 0.0
+
+
 # -------------------------------------------------------------- warm start
 def test_warm_start_embeds_a_reach_policy_into_the_obstacle_task(tmp_path):
     from armjax.run import build, compose, warm_start
