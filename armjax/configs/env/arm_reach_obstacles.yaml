@@ -1,12 +1,15 @@
 # @package _global_
-# Reach among 1-3 obstacles; a collision ends the episode
-# No curriculum by default: measured on the 2-core CPU (seed 0, 12M env
-# steps, 1000 held-out scenes), curriculum=obstacles gave 92.5% success /
-# 2.8% collisions against 94.5% / 2.4% without one. Add curriculum=obstacles
-# to train with it.
+# Reach among 1-3 obstacles; a collision ends the episode.
+# Shipped: the obstacle curriculum, 30M env steps with a linearly annealed
+# learning rate. Measured on the 2-core CPU (seed 0, 1000 held-out scenes):
+# 98.2% success / 1.1% collisions after 869 s of training (34.7k env steps/s);
+# 12M steps without annealing ended at 92.5-94.5% / 2.4-2.8%.
 defaults:
   - override /ppo: arm_reach_obstacles
-total_env_steps: 12e6
+  - override /curriculum: obstacles
+total_env_steps: 30e6
+ppo:
+  anneal_lr: true
 env:
   name: arm_reach_obstacles
   scene: scene_reach
@@ -24,8 +27,9 @@ env:
   table_collision: true
   # collision: the horizon term charges a crash the distance penalty of the
   # steps it skips (else crashing early pays: measured, collision rate -> 1.0);
-  # -20 and the proximity term make contact clearly worse than a slow reach
-  reward_scales: {distance: -2.0, success: 10.0, collision: -20.0, action_rate: -0.1,
+  # -50 and the proximity term make contact clearly worse than a slow reach
+  # (measured, 30M steps: -20 gave 1.4% held-out collisions, -50 1.1%)
+  reward_scales: {distance: -2.0, success: 10.0, collision: -50.0, action_rate: -0.1,
     joint_limit: -0.5, collision_horizon: 1.0, proximity: -0.5}
   min_obstacles: 1
   max_obstacles: 3

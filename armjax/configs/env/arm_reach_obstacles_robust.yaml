@@ -1,14 +1,14 @@
 # @package _global_
 # arm_reach_obstacles with the sim-to-real gap on (armjax/envs/robust.py):
 # randomized dynamics per episode, 0-2 control steps of action delay, action
-# and observation noise, two stacked observation frames
-# No curriculum by default: measured on the 2-core CPU (seed 0, 12M env
-# steps, 1000 held-out scenes), curriculum=obstacles gave 92.5% success /
-# 2.8% collisions against 94.5% / 2.4% without one. Add curriculum=obstacles
-# to train with it.
+# and observation noise, two stacked observation frames. Same curriculum and
+# schedule as arm_reach_obstacles.
 defaults:
   - override /ppo: arm_reach_obstacles
-total_env_steps: 12e6
+  - override /curriculum: obstacles
+total_env_steps: 30e6
+ppo:
+  anneal_lr: true
 env:
   name: arm_reach_obstacles_robust
   scene: scene_reach
@@ -26,8 +26,9 @@ env:
   table_collision: true
   # collision: the horizon term charges a crash the distance penalty of the
   # steps it skips (else crashing early pays: measured, collision rate -> 1.0);
-  # -20 and the proximity term make contact clearly worse than a slow reach
-  reward_scales: {distance: -2.0, success: 10.0, collision: -20.0, action_rate: -0.1,
+  # -50 and the proximity term make contact clearly worse than a slow reach
+  # (measured, 30M steps: -20 gave 1.4% held-out collisions, -50 1.1%)
+  reward_scales: {distance: -2.0, success: 10.0, collision: -50.0, action_rate: -0.1,
     joint_limit: -0.5, collision_horizon: 1.0, proximity: -0.5}
   min_obstacles: 1
   max_obstacles: 3

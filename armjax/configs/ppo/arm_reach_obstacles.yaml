@@ -1,9 +1,10 @@
-# PPO for the obstacle tasks: arm_reach's settings with 128-128 trunks.
-# Measured on the 2-core CPU (seed 0, shipped env config, 12M env steps):
-# 64-64 trunks (with the curriculum) end at 89.6% deterministic success /
-# 4.8% collisions; 128-128 at 96.6% / 2.2% (eval seed 12345) and 94.5% /
-# 2.4% on the held-out scene set. Avoiding obstacles with every link is a
-# harder function of the observation than reaching is.
+# PPO for the obstacle tasks: arm_reach's settings with 128-128 trunks (the
+# env presets add a linearly annealed learning rate over their 30M steps).
+# Measured on the 2-core CPU (seed 0, 12M env steps, constant lr): 64-64
+# trunks (with the curriculum) ended at 89.6% deterministic success / 4.8%
+# collisions; 128-128 at 96.6% / 2.2% (eval seed 12345) and 94.5% / 2.4% on
+# the held-out scene set. Avoiding obstacles with every link is a harder
+# function of the observation than reaching is.
 num_envs: 1024
 rollout_length: 16
 num_epochs: 4
