@@ -163,6 +163,9 @@ class Chain:
     def ee_and_capsules(self, qpos: jax.Array) -> tuple[jax.Array, Capsules]:
         """Both at once, sharing one pass over the chain."""
         pos, rot = self._poses(qpos)
+        # XLA:CPU fuses the chain into each consumer of the poses and evaluates
+        # it once per consumer; with the barrier it fuses more cheaply (it drops
+        # the barrier itself late): env step -15 % (1024 arms), -23 % (4096)
         leaves, tree = jax.tree.flatten((pos, rot))
         traced = jax.lax.optimization_barrier([l for l in leaves if not isinstance(l, float)])
         it = iter(traced)

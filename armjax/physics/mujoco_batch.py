@@ -108,7 +108,7 @@ class MujocoBatchPhysics:
 
 # --- the host call as a primitive of its own ---------------------------------
 # `jax.pure_callback` device_puts every operand before calling back, which on
-# the CPU costs as much per control step as the physics of ~30 arms. This
+# the CPU costs as much per control step as the physics of ~40 arms. This
 # primitive hands the host function XLA's buffers as NumPy arrays directly.
 # It batches like pure_callback's vmap_method="expand_dims": every batch axis
 # is moved to the front, so nested vmaps reach the host as one MuJoCo batch.
@@ -120,10 +120,7 @@ def _abstract_eval(*avals, physics: MujocoBatchPhysics, names: tuple[str, ...]):
     for aval, k in zip(avals[3:], names):
         base = getattr(m, k).shape
         lead = np.broadcast_shapes(lead, aval.shape[: aval.ndim - len(base)])
-    return (
-        jax.core.ShapedArray(lead + (m.nq,), jnp.float32),
-        jax.core.ShapedArray(lead + (m.nv,), jnp.float32),
-    )
+    return (ShapedArray(lead + (m.nq,), jnp.float32), ShapedArray(lead + (m.nv,), jnp.float32))
 
 
 def _lowering(ctx, *operands, physics: MujocoBatchPhysics, names: tuple[str, ...]):
@@ -143,6 +140,7 @@ def _batch(args, dims, *, physics: MujocoBatchPhysics, names: tuple[str, ...]):
 
 
 try:
+    from jax.core import ShapedArray
     from jax.extend.core import Primitive
     from jax.interpreters import batching, mlir
     from jax.interpreters.mlir import emit_python_callback as _emit_python_callback
