@@ -213,6 +213,17 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
         lines += table(summary, [c for c in ("cache", "physics", "num_envs", "seeds_solved", "median_time_to_solve_s",
                                              "median_env_steps_to_solve", "median_compile_s") if any(c in r for r in summary)])
         lines += [""]
+    robust = {k: v for k, v in docs.items() if k.startswith("robustness")}
+    if robust:
+        lines += ["## Robustness (arm_reach_obstacles, held-out scenes)", "",
+                  "Each policy on the same 1000 held-out scenes, on the nominal arm and on dynamics it "
+                  "was not trained on (`armjax.scenes.PERTURBED`; `benchmarks/robustness.py`).", ""]
+    for name, doc in robust.items():
+        lines += [f"### {name}", "", machine_line(doc), ""]
+        lines += table(doc["rows"], ["policy", "dynamics", "env", "success_rate", "collision_rate",
+                                     "min_clearance_median_m", "episodes", "run"]) + [""]
+        if (results / f"{name}.png").exists():
+            lines += [f"![{name}]({name}.png)", ""]
     if not docs:
         lines += ["No results files found.", ""]
     if skipped:
