@@ -9,6 +9,8 @@ small seeds): the same seed gives the same scenes on every machine and
 backend, since scenes are drawn in JAX from the key alone. Every scene is
 played once, without auto-reset; the minimum clearance over each episode
 (the closest any link came to any obstacle) is recorded alongside the outcome.
+The summary also breaks the failures down: collisions and how early they
+happen, time-outs and how near they got, success per obstacle count.
 """
 
 from __future__ import annotations
@@ -53,7 +55,9 @@ def play(
     return out
 
 
-def summarize(out: dict[str, jax.Array]) -> dict[str, Any]:
+def summarize(out: dict[str, jax.Array], scenes: State | None = None) -> dict[str, Any]:
+    """Rates, clearance distribution and a breakdown of the failures; with
+    `scenes` (the played scene set), success per obstacle count too."""
     out = {k: np.asarray(v) for k, v in jax.device_get(out).items()}
     c = out["min_clearance"]
     finite = c[np.isfinite(c)]
@@ -73,7 +77,31 @@ def summarize(out: dict[str, jax.Array]) -> dict[str, Any]:
         summary["min_clearance_hist_cm"] = np.histogram(
             np.clip(finite * 100, -1, 20), bins=np.arange(-1, 21, 1)
         )[0].tolist()
+    summary["failures"] = _failures(out, scenes)
     return summary
+
+
+def _failures(out: dict[str, np.ndarray], scenes: State | None) -> dict[str, Any]:
+    """Where the failures are: collisions (and how early), time-outs (and how
+    near they got), success per obstacle count."""
+    success, collision = out["success"] > 0, out["collision"] > 0
+    timeout = ~success & ~collision
+
+    def quartiles(x: np.ndarray) -> list[float] | None:
+        return [float(q) for q in np.percentile(x, (25, 50, 75))] if len(x) else None
+
+    report: dict[str, Any] = {
+        "collisions": int(collision.sum()),
+        "timeouts": int(timeout.sum()),
+        "collision_step_quartiles": quartiles(out["length"][collision]),
+        "timeout_final_distance_cm_quartiles": quartiles(100 * out["final_distance"][timeout]),
+    }
+    if scenes is not None and "obstacles" in scenes.info:
+        count = np.asarray(scenes.info["obstacles"]["active"]).sum(-1)
+        report["success_by_obstacle_count"] = {
+            str(int(k)): float(success[count == k].mean()) for k in np.unique(count)
+        }
+    return report
 
 
 def evaluate_run(
@@ -91,7 +119,7 @@ def evaluate_run(
     act = make_actor(run.trainer, run.space, env, run.params, run.obs_stats, deterministic)
     scenes = scene_set(env, episodes, seed)
     out = jax.jit(lambda s, k: play(env, act, s, k))(scenes, jax.random.PRNGKey(seed + 1))
-    return summarize(out)
+    return summarize(out, scenes)
 
 
 # the evaluation conditions of the robustness table: dynamics the policy was

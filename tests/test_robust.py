@@ -298,8 +298,13 @@ def test_play_reports_clearance(obstacle_env):
     # holding still: no collision, clearance never above the start's
     assert float(out["collision"].sum()) == 0.0
     assert (np.asarray(out["min_clearance"]) <= np.asarray(start) + 1e-6).all()
-    summary = scenes.summarize(out)
+    summary = scenes.summarize(out, s)
     assert summary["episodes"] == 8 and "min_clearance_percentiles_m" in summary
+    # holding still never reaches a target: eight time-outs, no collision
+    f = summary["failures"]
+    assert f["collisions"] == 0 and f["timeouts"] == 8 and f["collision_step_quartiles"] is None
+    counts = np.asarray(s.info["obstacles"]["active"]).sum(-1)
+    assert set(f["success_by_obstacle_count"]) == {str(int(k)) for k in np.unique(counts)}
 
 
 def test_env_like_applies_the_evaluation_conditions():
