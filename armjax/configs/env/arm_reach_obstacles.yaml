@@ -1,9 +1,10 @@
 # @package _global_
 # Reach among 1-3 obstacles; a collision ends the episode.
 # Shipped: the obstacle curriculum, 30M env steps with a linearly annealed
-# learning rate. Measured on the 2-core CPU (seed 0, 1000 held-out scenes):
-# 98.2% success / 1.1% collisions after 869 s of training (34.7k env steps/s);
-# 12M steps without annealing ended at 92.5-94.5% / 2.4-2.8%.
+# learning rate. Measured on the 2-core CPU (1000 held-out scenes): seed 0
+# 98.2% success / 1.1% collisions after 869 s of training, seed 1 98.6% /
+# 0.5% after 780 s (35-39k env steps/s); 12M steps without annealing ended
+# at 92.5-94.5% / 2.4-2.8%.
 defaults:
   - override /ppo: arm_reach_obstacles
   - override /curriculum: obstacles
