@@ -124,11 +124,8 @@ def _abstract_eval(*avals, physics: MujocoBatchPhysics, names: tuple[str, ...]):
 
 
 def _lowering(ctx, *operands, physics: MujocoBatchPhysics, names: tuple[str, ...]):
-    def host(*arrays):
-        return physics._step_host(names, *arrays)
-
     results, _, _ = _emit_python_callback(
-        ctx, host, None, list(operands), ctx.avals_in, ctx.avals_out,
+        ctx, functools.partial(physics._step_host, names), None, list(operands), ctx.avals_in, ctx.avals_out,
         has_side_effect=False, returns_token=False,
     )
     return results
