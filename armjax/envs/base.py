@@ -124,16 +124,23 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
         safe = jnp.minimum(idx, n - 1)
         keys = jax.vmap(jax.random.split)(states.info["rng"][safe])
         fresh = jax.vmap(env.reset)(keys[:, 1], jax.tree.map(lambda x: x[safe], task))
-        # scatter the fresh episodes over the ended ones (padding is dropped);
-        # only physics, obs and info (with the advanced keys) are read
-        fresh_info = {**fresh.info, "rng": keys[:, 0]}
-        full = jax.tree.map(
-            lambda old, new: old.at[idx].set(new, mode="drop"),
-            (states.physics, states.obs, states.info),
-            (fresh.physics, fresh.obs, fresh_info),
+
+        # scatter the fresh episodes over the ended ones (padding is dropped):
+        # what `_swap_in` does, without a select over every env and leaf
+        def put(old, new):
+            return old.at[idx].set(new, mode="drop")
+
+        info = {
+            k: jax.tree.map(put, v, fresh.info[k]) if k in fresh.info else v
+            for k, v in states.info.items()
+        }
+        info["rng"] = put(states.info["rng"], keys[:, 0])
+        info["final_obs"] = states.obs
+        return states.replace(
+            physics=jax.tree.map(put, states.physics, fresh.physics),
+            obs=put(states.obs, fresh.obs),
+            info=info,
         )
-        merged = states.replace(physics=full[0], obs=full[1], info=full[2])
-        return _swap_in(states, merged, ended, full[2]["rng"])
 
     sizes = sorted({max(1, max_resets // 8), max_resets})
     branches = [nothing] + [functools.partial(compact, k) for k in sizes] + [everything]

@@ -41,7 +41,46 @@ class MujocoBatchPhysics:
         if b is None:
             b = mj_batch.Batch(self.model, nsim=nsim, nthread=self.nthread)
             self._batches[nsim] = b
+            self._expanded[nsim] = set()
+            m = self.model
+            # columns of qpos, qvel, ctrl, time in the batch's state rows
+            cols = {k: _column(b, k) for k in ("qpos", "qvel", "ctrl", "time")}
+            self._columns = cols
+            # qpos and qvel adjoin in MuJoCo's state layout: one copy each way
+            assert cols["qvel"] == cols["qpos"] + m.nq, cols
         return b
+
+    def _step_host(self, names: tuple[str, ...], x: np.ndarray, *values: np.ndarray) -> np.ndarray:
+        """(..., nq+nv+nu) packed (qpos, qvel, ctrl) → (..., nq+nv) next (qpos, qvel).
+
+        One strided copy into the state rows and one out: at 1024 arms the
+        copies are a visible share of a control step's non-physics time.
+        """
+        m = self.model
+        lead = x.shape[:-1]
+        for k, v in zip(names, values):
+            base = getattr(m, k).shape
+            lead = np.broadcast_shapes(lead, v.shape[: v.ndim - len(base)])
+        nsim = int(np.prod(lead, dtype=np.int64))
+        nqv = m.nq + m.nv
+        with self._lock:  # a Batch must not be driven from two threads at once
+            b = self._batch(nsim)
+            expanded = self._expanded[nsim]
+            for k in expanded - set(names):
+                b.expand(k)[:] = getattr(m, k)
+            for k, v in zip(names, values):
+                base = getattr(m, k).shape
+                b.expand(k)[:] = np.broadcast_to(v, lead + base).reshape((nsim,) + base)
+                expanded.add(k)
+            x = np.broadcast_to(x, lead + x.shape[-1:]).reshape(nsim, -1)
+            q0, c0 = self._columns["qpos"], self._columns["ctrl"]
+            st = b.state
+            st[:, q0 : q0 + nqv] = x[:, :nqv]
+            st[:, c0 : c0 + m.nu] = x[:, nqv:]
+            st[:, self._columns["time"]] = 0.0
+            b.step(nstep=self.n_substeps)
+            out = st[:, q0 : q0 + nqv].astype(np.float32)
+        return out.reshape(lead + (nqv,))
 
     def step_numpy(
         self,
@@ -54,34 +93,10 @@ class MujocoBatchPhysics:
 
         `model_fields`: name → (..., *field shape) per-simulation model values.
         """
-        m = self.model
         fields = {k: np.asarray(v) for k, v in check_fields(model_fields).items()}
-        shapes = [qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1]]
-        for k, v in fields.items():
-            base = getattr(m, k).shape
-            shapes.append(v.shape[: v.ndim - len(base)])
-        lead = np.broadcast_shapes(*shapes)
-        nsim = int(np.prod(lead, dtype=np.int64))
-        with self._lock:  # a Batch must not be driven from two threads at once
-            b = self._batch(nsim)
-            expanded = self._expanded.setdefault(nsim, set())
-            for k in expanded - set(fields):
-                b.expand(k)[:] = getattr(m, k)
-            for k, v in fields.items():
-                base = getattr(m, k).shape
-                b.expand(k)[:] = np.broadcast_to(v, lead + base).reshape((nsim,) + base)
-                expanded.add(k)
-            b.bind("qpos")[:] = np.broadcast_to(qpos, lead + (m.nq,)).reshape(nsim, m.nq)
-            b.bind("qvel")[:] = np.broadcast_to(qvel, lead + (m.nv,)).reshape(nsim, m.nv)
-            b.bind("ctrl")[:] = np.broadcast_to(ctrl, lead + (m.nu,)).reshape(nsim, m.nu)
-            b.bind("time")[:] = 0.0
-            b.step(nstep=self.n_substeps)
-            qpos_out = b.bind("qpos").astype(np.float32).reshape(lead + (m.nq,))
-            qvel_out = b.bind("qvel").astype(np.float32).reshape(lead + (m.nv,))
-        return qpos_out, qvel_out
-
-    def _step_host(self, names: tuple[str, ...], qpos, qvel, ctrl, *values):
-        return self.step_numpy(qpos, qvel, ctrl, dict(zip(names, values)))
+        names = tuple(sorted(fields))
+        out = self._step_host(names, _pack(np, qpos, qvel, ctrl), *(fields[k] for k in names))
+        return out[..., : self.model.nq], out[..., self.model.nq :]
 
     def step(
         self,
@@ -92,18 +107,32 @@ class MujocoBatchPhysics:
     ) -> tuple[jax.Array, jax.Array]:
         fields = check_fields(model_fields)
         names = tuple(sorted(fields))
-        args = (qpos, qvel, ctrl, *(fields[k] for k in names))
+        args = (_pack(jnp, qpos, qvel, ctrl), *(fields[k] for k in names))
         if _host_step_p is None:  # this JAX lacks the lowering hook: the public API
-            out_type = (
-                jax.ShapeDtypeStruct(qpos.shape, jnp.float32),
-                jax.ShapeDtypeStruct(qvel.shape, jnp.float32),
-            )
+            out_type = jax.ShapeDtypeStruct(args[0].shape[:-1] + (self.model.nq + self.model.nv,), jnp.float32)
             # expand_dims: nested vmaps (seeds × envs) arrive as one host call
             # with all batch axes in front, which becomes one MuJoCo batch.
-            return jax.pure_callback(
+            out = jax.pure_callback(
                 functools.partial(self._step_host, names), out_type, *args, vmap_method="expand_dims"
             )
-        return tuple(_host_step_p.bind(*args, physics=self, names=names))
+        else:
+            (out,) = _host_step_p.bind(*args, physics=self, names=names)
+        return out[..., : self.model.nq], out[..., self.model.nq :]
+
+
+def _pack(xp, qpos, qvel, ctrl):
+    """(qpos, qvel, ctrl) as one float32 array, leading axes broadcast."""
+    lead = np.broadcast_shapes(qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1])
+    return xp.concatenate(
+        [xp.broadcast_to(xp.asarray(a, dtype=xp.float32), lead + a.shape[-1:]) for a in (qpos, qvel, ctrl)],
+        axis=-1,
+    )
+
+
+def _column(b: mj_batch.Batch, name: str) -> int:
+    """Where a state field's bound view starts within a state row."""
+    view = b.bind(name)
+    return (view.__array_interface__["data"][0] - b.state.__array_interface__["data"][0]) // b.state.itemsize
 
 
 # --- the host call as a primitive of its own ---------------------------------
@@ -114,18 +143,18 @@ class MujocoBatchPhysics:
 # is moved to the front, so nested vmaps reach the host as one MuJoCo batch.
 
 
-def _abstract_eval(*avals, physics: MujocoBatchPhysics, names: tuple[str, ...]):
+def _abstract_eval(x, *fields, physics: MujocoBatchPhysics, names: tuple[str, ...]):
     m = physics.model
-    lead = np.broadcast_shapes(*(a.shape[:-1] for a in avals[:3]))
-    for aval, k in zip(avals[3:], names):
+    lead = x.shape[:-1]
+    for aval, k in zip(fields, names):
         base = getattr(m, k).shape
         lead = np.broadcast_shapes(lead, aval.shape[: aval.ndim - len(base)])
-    return (ShapedArray(lead + (m.nq,), jnp.float32), ShapedArray(lead + (m.nv,), jnp.float32))
+    return (ShapedArray(lead + (m.nq + m.nv,), jnp.float32),)
 
 
 def _lowering(ctx, *operands, physics: MujocoBatchPhysics, names: tuple[str, ...]):
     results, _, _ = _emit_python_callback(
-        ctx, functools.partial(physics._step_host, names), None, list(operands), ctx.avals_in, ctx.avals_out,
+        ctx, lambda *args: (physics._step_host(names, *args),), None, list(operands), ctx.avals_in, ctx.avals_out,
         has_side_effect=False, returns_token=False,
     )
     return results
@@ -133,7 +162,7 @@ def _lowering(ctx, *operands, physics: MujocoBatchPhysics, names: tuple[str, ...
 
 def _batch(args, dims, *, physics: MujocoBatchPhysics, names: tuple[str, ...]):
     args = [jnp.expand_dims(x, 0) if d is None else jnp.moveaxis(x, d, 0) for x, d in zip(args, dims)]
-    return _host_step_p.bind(*args, physics=physics, names=names), (0, 0)
+    return _host_step_p.bind(*args, physics=physics, names=names), (0,)
 
 
 try:
