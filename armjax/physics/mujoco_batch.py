@@ -1,6 +1,7 @@
 """MuJoCo C, stepped from inside compiled JAX code.
 
-`jax.pure_callback` hands the whole (vmapped) batch to the host in one call;
+A host call (a primitive of its own, below; `jax.pure_callback` where this
+JAX lacks the hook) hands the whole (vmapped) batch to the host in one call;
 `mujoco.batch.Batch` then steps every simulation on all cores. The batch is
 scratch space: each call writes the complete integration state in and reads it
 back out, so the callback is a pure function of its inputs. Per-arm model
