@@ -16,6 +16,7 @@ happen, time-outs and how near they got, success per obstacle count.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -173,15 +174,18 @@ def main(argv: list[str] | None = None) -> int:
 
     from armjax.run import load_run
 
-    run = load_run(args.run_dir)
-    env = None
-    if args.set:
-        overrides = {}
-        for item in args.set:
-            k, _, v = item.partition("=")
-            overrides[k] = yaml.safe_load(v)
-        env = env_like(run, **overrides)
-    result = evaluate_run(run, args.episodes, args.seed, not args.stochastic, env)
+    # stdout carries the JSON alone: what the libraries print on the way (MJX
+    # prints its optional-backend import failures) goes to stderr
+    with contextlib.redirect_stdout(sys.stderr):
+        run = load_run(args.run_dir)
+        env = None
+        if args.set:
+            overrides = {}
+            for item in args.set:
+                k, _, v = item.partition("=")
+                overrides[k] = yaml.safe_load(v)
+            env = env_like(run, **overrides)
+        result = evaluate_run(run, args.episodes, args.seed, not args.stochastic, env)
     print(json.dumps(result, indent=2))
     return 0
 

@@ -221,7 +221,7 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
     for name, doc in robust.items():
         lines += [f"### {name}", "", machine_line(doc), ""]
         lines += table(doc["rows"], ["policy", "dynamics", "env", "success_rate", "collision_rate",
-                                     "min_clearance_median_m", "episodes", "run"]) + [""]
+                                     "min_clearance_median_m", "episodes", "training"]) + [""]
         if (results / f"{name}.png").exists():
             lines += [f"![{name}]({name}.png)", ""]
     if not docs:

@@ -50,6 +50,23 @@ def plot(rows: list[dict], out: Path) -> None:
     plt.close(fig)
 
 
+def lineage(run_dir: Path) -> str:
+    """How a run was trained, following `init_from` back to a fresh start:
+    "RB1 40M → FT2 30M (lr 0.00025)", from each run's config.yaml."""
+    import yaml
+
+    legs, seen = [], set()
+    d: Path | None = run_dir
+    while d is not None and (d / "config.yaml").exists() and d.resolve() not in seen:
+        seen.add(d.resolve())
+        cfg = yaml.safe_load((d / "config.yaml").read_text())
+        legs.append(f"{d.name} {float(cfg['total_env_steps']) / 1e6:g}M (lr {cfg['ppo']['learning_rate']:g})")
+        d = Path(cfg["init_from"]) if cfg.get("init_from") else None
+    if d is not None:
+        legs.append(f"{d.name} (not found)")
+    return " → ".join(reversed(legs))
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", action="append", required=True, metavar="LABEL=RUN_DIR",
@@ -76,6 +93,7 @@ def main() -> None:
                 "policy": label,
                 "dynamics": dyn,
                 "run": str(path),
+                "training": lineage(path),
                 "env": run.config["env"]["name"],
                 "success_rate": res["success_rate"],
                 "collision_rate": res["collision_rate"],

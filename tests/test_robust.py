@@ -307,6 +307,19 @@ def test_play_reports_clearance(obstacle_env):
     assert set(f["success_by_obstacle_count"]) == {str(int(k)) for k in np.unique(counts)}
 
 
+def test_scenes_cli_stdout_is_the_json_alone(monkeypatch, capsys):
+    """Libraries that print while loading (MJX reports its optional backends
+    on stdout) must not break `python -m armjax.scenes ... > result.json`."""
+    import json
+
+    monkeypatch.setattr("armjax.run.load_run", lambda d: print("import chatter") or object())
+    monkeypatch.setattr(scenes, "evaluate_run", lambda *a, **k: print("progress") or {"success_rate": 1.0})
+    assert scenes.main(["runs/x"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out) == {"success_rate": 1.0}
+    assert "import chatter" in err and "progress" in err
+
+
 def test_env_like_applies_the_evaluation_conditions():
     """The robustness table's perturbed env keeps the run's observation layout
     and turns on exactly the perturbations it names."""

@@ -40,7 +40,7 @@ env:
   obstacle_margin: 0.03
   clearance_obs_scale: 0.2
   link_clearance_obs: true
-  proximity_margin: 0.05
+  proximity_margin: 0.08
   sample_candidates: 8
   mass_scale: [0.8, 1.2]
   damping_scale: [0.5, 2.0]
