@@ -52,7 +52,7 @@ def plot(rows: list[dict], out: Path) -> None:
 
 def lineage(run_dir: Path) -> str:
     """How a run was trained, following `init_from` back to a fresh start:
-    "RB1 40M → FT2 30M (lr 0.00025)", from each run's config.yaml."""
+    "RB1 40M (lr 0.0005) → FT2 30M (lr 0.00025)", from each run's config.yaml."""
     import yaml
 
     legs, seen = [], set()
