@@ -174,17 +174,12 @@ def main(argv: list[str] | None = None) -> int:
 
     from armjax.run import load_run
 
-    # stdout carries the JSON alone: what the libraries print on the way (MJX
-    # prints its optional-backend import failures) goes to stderr
+    overrides = {k: yaml.safe_load(v) for k, _, v in (item.partition("=") for item in args.set)}
+    # stdout carries the JSON alone: whatever the libraries print on the way
+    # goes to stderr
     with contextlib.redirect_stdout(sys.stderr):
         run = load_run(args.run_dir)
-        env = None
-        if args.set:
-            overrides = {}
-            for item in args.set:
-                k, _, v = item.partition("=")
-                overrides[k] = yaml.safe_load(v)
-            env = env_like(run, **overrides)
+        env = env_like(run, **overrides) if overrides else None
         result = evaluate_run(run, args.episodes, args.seed, not args.stochastic, env)
     print(json.dumps(result, indent=2))
     return 0

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
+import sys
+
 import jax
 import jax.numpy as jnp
 import mujoco
-from mujoco import mjx
+
+# MJX print()s the import failure of its optional Warp backend; stdout belongs
+# to the programs (the evaluation CLIs print JSON there)
+with contextlib.redirect_stdout(sys.stderr):
+    from mujoco import mjx
 
 from armjax.physics.base import check_fields
 

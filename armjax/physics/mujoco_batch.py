@@ -35,6 +35,8 @@ class MujocoBatchPhysics:
         self._batches: dict[int, mj_batch.Batch] = {}
         # per batch: the model fields given per-simulation values so far
         self._expanded: dict[int, set[str]] = {}
+        # where qpos, qvel, ctrl and time sit in a batch's state rows
+        self._columns: dict[str, int] | None = None
         self._lock = threading.Lock()
 
     def _batch(self, nsim: int) -> mj_batch.Batch:
@@ -43,12 +45,11 @@ class MujocoBatchPhysics:
             b = mj_batch.Batch(self.model, nsim=nsim, nthread=self.nthread)
             self._batches[nsim] = b
             self._expanded[nsim] = set()
-            m = self.model
-            # columns of qpos, qvel, ctrl, time in the batch's state rows
-            cols = {k: _column(b, k) for k in ("qpos", "qvel", "ctrl", "time")}
-            self._columns = cols
-            # qpos and qvel adjoin in MuJoCo's state layout: one copy each way
-            assert cols["qvel"] == cols["qpos"] + m.nq, cols
+            if self._columns is None:  # the same state-row layout in every batch
+                cols = {k: _column(b, k) for k in ("qpos", "qvel", "ctrl", "time")}
+                # qpos and qvel adjoin in MuJoCo's state layout: one copy each way
+                assert cols["qvel"] == cols["qpos"] + self.model.nq, cols
+                self._columns = cols
         return b
 
     def _step_host(self, names: tuple[str, ...], x: np.ndarray, *values: np.ndarray) -> np.ndarray:
