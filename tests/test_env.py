@@ -107,6 +107,37 @@ def test_reward_terms_match_a_hand_computation(reach_env):
     assert float(out.metrics["nan_actions"]) == 1.0
 
 
+@pytest.mark.parametrize("fade", [0.0, 0.1])
+def test_proximity_term_and_its_fade_near_the_target(fade):
+    env = envs.make(
+        "arm_reach_obstacles", physics="mujoco", proximity_margin=0.05, proximity_fade=fade,
+        reward_scales={"proximity": -0.5},
+    )
+    s = jax.jit(env.reset)(jax.random.PRNGKey(3))
+    # one sphere 2 cm from the forearm's capsule surface (half the margin in),
+    # and the target 5 cm from the end-effector (half the fade distance)
+    caps = env.chain.capsules(s.physics.qpos)
+    link = 3
+    mid = (caps.a[link] + caps.b[link]) / 2
+    axis = caps.b[link] - caps.a[link]
+    side = jnp.cross(axis, jnp.array([0.0, 0.0, 1.0]))
+    side = side / jnp.linalg.norm(side)
+    obstacles = jax.tree.map(lambda x: x.copy(), s.info["obstacles"])
+    obstacles["active"] = jnp.array([True] + [False] * (obstacles["active"].shape[0] - 1))
+    obstacles["radius"] = obstacles["radius"].at[0].set(0.03)
+    obstacles["half_axis"] = obstacles["half_axis"].at[0].set(0.0)
+    obstacles["center"] = obstacles["center"].at[0].set(mid + side * (caps.radius[link] + 0.03 + 0.02))
+    ee = env.chain.ee_pos(s.physics.qpos)
+    s = s.replace(info={**s.info, "obstacles": obstacles, "target": ee + jnp.array([0.0, 0.05, 0.0])})
+    out = jax.jit(env.step_episode)(s, jnp.zeros(6))
+    clearance = float(env.clearance(out.physics.qpos, obstacles))
+    assert 0.0 < clearance < 0.05
+    inside = (0.05 - clearance) / 0.05
+    dist = float(out.metrics["distance"])
+    expected = -0.5 * inside * (min(dist / fade, 1.0) if fade else 1.0)
+    assert float(out.metrics["reward/proximity"]) == pytest.approx(expected, abs=1e-5)
+
+
 def test_joint_limit_term_counts_joints_near_their_limits(reach_env):
     env = reach_env
     s = jax.jit(env.reset)(jax.random.PRNGKey(0))

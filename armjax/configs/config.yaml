@@ -24,7 +24,8 @@ checkpoint_every: 50    # iterations (rounded up to whole chunks)
 eval_episodes: 1000
 eval_seed: 12345
 video: false            # write runs/<name>/video.mp4 at the end
-compile_cache: ~/.cache/armjax/jax   # JAX persistent compilation cache; null: off
+# JAX persistent compilation cache (null: off); $ARMJAX_COMPILE_CACHE moves it
+compile_cache: '${oc.env:ARMJAX_COMPILE_CACHE,"~/.cache/armjax/jax"}'
 progress: true
 
 hydra:

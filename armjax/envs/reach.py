@@ -74,6 +74,10 @@ class ReachConfig:
     # so the policy need not infer from joint angles which link is close
     link_clearance_obs: bool = False
     proximity_margin: float = 0.05  # m, for the "proximity" reward term
+    # m; closer than this to the target the proximity term fades linearly to
+    # zero: a goal pose may lie inside the margin (`obstacle_margin` < it),
+    # and a full penalty there teaches the arm to hover just outside
+    proximity_fade: float = 0.0
     # candidates drawn per reset; the first valid one is used (≈77% of
     # "home" targets are valid, so 8 candidates fail about once in 10^5)
     sample_candidates: int = 8
@@ -494,6 +498,8 @@ class ArmReach(Env):
         if "proximity" in self._terms:
             m = c.proximity_margin
             terms["proximity"] = jnp.clip((m - geo["clearance"]) / m, 0.0, 1.0)
+            if c.proximity_fade > 0:
+                terms["proximity"] *= jnp.clip(geo["dist"] / c.proximity_fade, 0.0, 1.0)
         if "collision_horizon" in self._terms:
             remaining = (c.episode_length - state.info["step"] - 1).astype(jnp.float32)
             terms["collision_horizon"] = (

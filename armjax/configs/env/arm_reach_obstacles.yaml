@@ -43,4 +43,5 @@ env:
   clearance_obs_scale: 0.2
   link_clearance_obs: true
   proximity_margin: 0.05
+  proximity_fade: 0.0
   sample_candidates: 8

@@ -50,6 +50,7 @@ env:
   clearance_obs_scale: 0.2
   link_clearance_obs: true
   proximity_margin: 0.08
+  proximity_fade: 0.0
   sample_candidates: 8
   mass_scale: [0.8, 1.2]
   damping_scale: [0.5, 2.0]
