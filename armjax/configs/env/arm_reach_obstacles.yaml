@@ -1,10 +1,13 @@
 # @package _global_
 # Reach among 1-3 obstacles; a collision ends the episode.
 # Shipped: the obstacle curriculum, 30M env steps with a linearly annealed
-# learning rate. Measured on the 2-core CPU (1000 held-out scenes): seed 0
-# 98.2% success / 1.1% collisions after 869 s of training, seed 1 98.6% /
-# 0.5% after 780 s (35-39k env steps/s); 12M steps without annealing ended
-# at 92.5-94.5% / 2.4-2.8%.
+# learning rate, the proximity term faded within 10 cm of the target.
+# Measured (1000 held-out scenes, success / collisions): 2-core CPU seed 0
+# 98.0% / 1.0%, seed 1 98.4% / 0.6% (860-930 s of training at 33-35k env
+# steps/s); one H100, seeds 0 / 1, three runs sharing it: 97.9% / 1.1%,
+# 98.0% / 1.2%. Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200
+# 97.4% / 1.1-1.3% (timeouts hovering 3-4 cm from targets that lie inside
+# the margin: 7-15 per 1000). 12M steps without annealing: 92.5-94.5% / 2.4-2.8%.
 defaults:
   - override /ppo: arm_reach_obstacles
   - override /curriculum: obstacles
@@ -43,5 +46,5 @@ env:
   clearance_obs_scale: 0.2
   link_clearance_obs: true
   proximity_margin: 0.05
-  proximity_fade: 0.0
+  proximity_fade: 0.1
   sample_candidates: 8
