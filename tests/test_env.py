@@ -122,7 +122,7 @@ def test_proximity_term_and_its_fade_near_the_target(fade):
     axis = caps.b[link] - caps.a[link]
     side = jnp.cross(axis, jnp.array([0.0, 0.0, 1.0]))
     side = side / jnp.linalg.norm(side)
-    obstacles = jax.tree.map(lambda x: x.copy(), s.info["obstacles"])
+    obstacles = dict(s.info["obstacles"])
     obstacles["active"] = jnp.array([True] + [False] * (obstacles["active"].shape[0] - 1))
     obstacles["radius"] = obstacles["radius"].at[0].set(0.03)
     obstacles["half_axis"] = obstacles["half_axis"].at[0].set(0.0)
