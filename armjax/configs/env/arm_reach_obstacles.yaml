@@ -5,9 +5,10 @@
 # Measured (1000 held-out scenes, success / collisions): 2-core CPU seeds
 # 0 / 1 / 2: 98.0% / 1.0%, 98.4% / 0.6%, 98.8% / 0.6% (920-1030 s of training
 # at 29-33k env steps/s on a slow day; 780-870 s in earlier sessions); one
-# H100, seeds 0 / 1, three runs sharing it: 97.9% / 1.1%, 98.0% / 1.2%. Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200
-# 97.4% / 1.1-1.3% (timeouts hovering 3-4 cm from targets that lie inside
-# the margin: 7-15 per 1000). 12M steps without annealing: 92.5-94.5% / 2.4-2.8%.
+# H100, seeds 0 / 1, three runs sharing it: 97.9% / 1.1%, 98.0% / 1.2%.
+# Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200 97.4% /
+# 1.1-1.3% (timeouts hovering 3-4 cm from targets that lie inside the
+# margin: 7-15 per 1000). 12M steps without annealing: 92.5-94.5% / 2.4-2.8%.
 defaults:
   - override /ppo: arm_reach_obstacles
   - override /curriculum: obstacles
