@@ -19,6 +19,14 @@ def point_segment_distance(p: Array, a: Array, b: Array) -> Array:
     return jnp.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
 
 
+def _unstack(x: Array) -> tuple[Array, Array, Array]:
+    return x[..., 0], x[..., 1], x[..., 2]
+
+
+def _dot(u: tuple, v: tuple) -> Array:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
 def segment_segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Array:
     """Shortest distance between segments p1q1 and p2q2; all (..., 3).
 
@@ -26,13 +34,21 @@ def segment_segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Arra
     unconstrained s, clamp it, solve t for it, clamp t, and re-solve s for the
     clamped t (Ericson, Real-Time Collision Detection, 5.1.9), with the
     zero-length cases made branch-free.
+
+    Written per coordinate, without reductions over the last axis: XLA:CPU
+    then evaluates the whole formula as one elementwise loop, where sums
+    over a size-3 axis would each be a kernel of their own (measured on the
+    obstacle env's reset, 64 envs x 2 poses x 336 pairs: ~3x faster).
     """
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = jnp.sum(d1 * d1, -1)
-    e = jnp.sum(d2 * d2, -1)
-    f = jnp.sum(d2 * r, -1)
-    c = jnp.sum(d1 * r, -1)
-    b = jnp.sum(d1 * d2, -1)
+    p1, q1, p2, q2 = map(_unstack, (p1, q1, p2, q2))
+    d1 = tuple(q - p for q, p in zip(q1, p1))
+    d2 = tuple(q - p for q, p in zip(q2, p2))
+    r = tuple(a - b for a, b in zip(p1, p2))
+    a = _dot(d1, d1)
+    e = _dot(d2, d2)
+    f = _dot(d2, r)
+    c = _dot(d1, r)
+    b = _dot(d1, d2)
     denom = a * e - b * b
     # general case: unconstrained s, clamped; a point-like second segment
     # (e ~ 0) leaves s to be found against that point alone
@@ -44,5 +60,5 @@ def segment_segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Arra
     s_resolved = jnp.clip((b * t_clamped - c) / jnp.maximum(a, _EPS), 0.0, 1.0)
     s = jnp.where((t != t_clamped) & (a > _EPS), s_resolved, jnp.where(a > _EPS, s, 0.0))
     t = t_clamped
-    closest = (p1 + s[..., None] * d1) - (p2 + t[..., None] * d2)
-    return jnp.linalg.norm(closest, axis=-1)
+    closest = tuple((x1 + s * u1) - (x2 + t * u2) for x1, u1, x2, u2 in zip(p1, d1, p2, d2))
+    return jnp.sqrt(_dot(closest, closest))
