@@ -43,6 +43,24 @@ def test_gae_matches_a_numpy_loop_with_terminations_and_truncations():
     assert ret[11, 2] == pytest.approx(r[11, 2], abs=1e-5)
 
 
+@pytest.mark.parametrize("cut", [0, 3, 8, 20])
+def test_values_where_evaluates_only_the_masked_rows(cut):
+    from armjax.ppo.train import values_where
+
+    obs = jax.random.normal(jax.random.PRNGKey(cut), (20, 5))
+    mask = jnp.arange(20) % 20 >= 20 - cut  # `cut` rows set: none, a few, more than max_rows, all
+    mask = jax.random.permutation(jax.random.PRNGKey(1), mask)
+    rows = []
+
+    def value_fn(x):
+        rows.append(x.shape[0])
+        return jnp.tanh(x).sum(-1)
+
+    got = jax.jit(lambda o, m: values_where(value_fn, o, m, 8))(obs, mask)
+    np.testing.assert_allclose(got, np.where(mask, np.tanh(np.asarray(obs)).sum(-1), 0.0), atol=1e-6)
+    assert sorted(rows) == [8, 20]  # traced once per branch: compact and full
+
+
 def test_loss_terms_match_numpy():
     rng = np.random.default_rng(1)
     B, H = 64, 3

@@ -100,9 +100,12 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
     Bitwise the same as `jax.vmap(env.step)`, but cheaper: fresh episodes are
     drawn only for the environments whose episode ended, gathered into a
     compact batch, instead of for all N and then discarded. The compact batch
-    has one of a few static sizes (none, `max_resets` / 8, `max_resets`); a
-    step where more than `max_resets` episodes end at once (e.g. synchronized
-    time limits) takes the full path.
+    has one of a few static sizes (none, `max_resets` / 2, `max_resets`:
+    each size is a compile of `reset`); a step where more than
+    `max_resets` episodes end at once (e.g. synchronized time limits) takes
+    the full path, which costs as much as N resets: keep `max_resets` above
+    the usual count (a trained obstacle policy ends ~60 of 1024 episodes a
+    step).
     """
     states = jax.vmap(env.step_episode)(states, actions)
     ended = states.done.astype(bool)
@@ -142,7 +145,7 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
             info=info,
         )
 
-    sizes = sorted({max(1, max_resets // 8), max_resets})
+    sizes = sorted({max(1, max_resets // 2), max_resets})
     branches = [nothing] + [functools.partial(compact, k) for k in sizes] + [everything]
     count = ended.sum()
     # the smallest branch that holds every ended episode

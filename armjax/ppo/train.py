@@ -55,9 +55,10 @@ class PPOConfig:
     normalize_advantages: bool = True
     reward_scaling: bool = False
     bootstrap_truncation: bool = True
-    # fresh episodes are drawn for at most this fraction of envs per step
-    # (more at once, e.g. synchronized time limits, take the full path)
-    max_reset_fraction: float = 1 / 16
+    # fresh episodes are drawn for at most this fraction of envs per step;
+    # more at once (e.g. synchronized time limits) take the full path, which
+    # costs a reset of every env (a trained obstacle policy ends ~6% a step)
+    max_reset_fraction: float = 1 / 8
     ratio: str = "joint"
     total_env_steps: int = 2_000_000
 
@@ -135,6 +136,35 @@ def episode_summary(metrics: dict) -> dict:
     return out
 
 
+def values_where(
+    value_fn: Callable[[jax.Array], jax.Array], obs: jax.Array, mask: jax.Array, max_rows: int
+) -> jax.Array:
+    """`where(mask, value_fn(obs), 0)` over a (N, ...) batch, evaluating
+    `value_fn` only on the masked rows when at most `max_rows` are set.
+
+    The rollout needs the critic's value of an episode's last observation only
+    where the time limit cut it (GAE bootstraps nowhere else), and few are cut
+    in any one step: the critic then runs on a compact batch of them.
+    """
+    n = mask.shape[0]
+
+    def none(_):
+        return jnp.zeros(n)
+
+    def some(_):
+        idx = jnp.nonzero(mask, size=max_rows, fill_value=n)[0]
+        v = value_fn(obs[jnp.minimum(idx, n - 1)])
+        return jnp.zeros(n).at[idx].set(v, mode="drop")
+
+    def every(_):
+        return jnp.where(mask, value_fn(obs), 0.0)
+
+    if max_rows >= n:
+        return every(None)
+    tier = jnp.sum(mask.sum() > jnp.asarray([0, max_rows]))
+    return jax.lax.switch(tier, [none, some, every], None)
+
+
 def make_train(
     env: Env,
     space: ActionSpace,
@@ -192,6 +222,12 @@ def make_train(
             curriculum=CurriculumState.zeros(),
         )
 
+    def truncated_values(ts: TrainState, state: State) -> jax.Array:
+        return values_where(
+            lambda obs: network.apply(ts.params, normalize(ts.obs_stats, obs), method=ActorCritic.value),
+            state.info["final_obs"], state.truncation > 0, max_resets,
+        )
+
     def rollout(ts: TrainState, key: jax.Array):
         def step(carry, k):
             env_state, running_return = carry
@@ -201,8 +237,7 @@ def make_train(
             logp = space.log_prob(dist, action)
             next_state = v_step(env_state, space.decode(action, env, env_state))
             if c.bootstrap_truncation:
-                final_obs = normalize(ts.obs_stats, next_state.info["final_obs"])
-                final_value = network.apply(ts.params, final_obs, method=ActorCritic.value)
+                final_value = truncated_values(ts, next_state)
             else:
                 final_value = jnp.zeros_like(value)
             reward = next_state.reward

@@ -19,5 +19,5 @@ normalize_observations: true
 normalize_advantages: true
 reward_scaling: false
 bootstrap_truncation: true
-max_reset_fraction: 0.0625
+max_reset_fraction: 0.125
 ratio: joint
