@@ -120,6 +120,22 @@ def test_host_call_matches_pure_callback(monkeypatch):
     assert not np.allclose(fast[0][0], fast[1][0])  # the gains mattered
 
 
+def test_host_step_does_not_depend_on_earlier_calls():
+    """The host call is a pure function of its inputs also while the
+    constraint solver runs (joint limits active): the same input gives the
+    same output whatever was stepped in between."""
+    model = load_model("scene_reach")
+    ph = physics.make("mujoco", model, 0.02, constraints=True)
+    lo, hi = (np.tile(x, (4, 1)).astype(np.float32) for x in ph.model.jnt_range[:6].T)
+    fast = np.full((4, 6), 3.0, np.float32)
+    into_upper = (hi - 1e-3, fast, hi)  # moving into the upper limits: limit constraints active
+    first = ph.step_numpy(*into_upper)
+    ph.step_numpy(lo + 1e-3, -fast, lo)
+    again = ph.step_numpy(*into_upper)
+    for x, y in zip(first, again):
+        np.testing.assert_array_equal(x, y)
+
+
 @pytest.mark.mjx
 def test_backends_agree_on_a_trajectory():
     """Same MJCF, same random actions, 50 control steps: MuJoCo C (float64

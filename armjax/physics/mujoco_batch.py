@@ -3,8 +3,9 @@
 A host call (a primitive of its own, below; `jax.pure_callback` where this
 JAX lacks the hook) hands the whole (vmapped) batch to the host in one call;
 `mujoco.batch.Batch` then steps every simulation on all cores. The batch is
-scratch space: each call writes the complete integration state in and reads it
-back out, so the callback is a pure function of its inputs. Per-arm model
+scratch space: each call writes the complete integration state in (the
+solver's warm start zeroed) and reads it back out, so the callback is a pure
+function of its inputs. Per-arm model
 fields (domain randomization) are written the same way: every call writes
 every expanded field, so no call sees what an earlier one left behind.
 """
@@ -35,7 +36,7 @@ class MujocoBatchPhysics:
         self._batches: dict[int, mj_batch.Batch] = {}
         # per batch: the model fields given per-simulation values so far
         self._expanded: dict[int, set[str]] = {}
-        # where qpos, qvel, ctrl and time sit in a batch's state rows
+        # where qpos, qvel, ctrl, time and the warm start sit in a batch's state rows
         self._columns: dict[str, int] | None = None
         self._lock = threading.Lock()
 
@@ -46,7 +47,7 @@ class MujocoBatchPhysics:
             self._batches[nsim] = b
             self._expanded[nsim] = set()
             if self._columns is None:  # the same state-row layout in every batch
-                cols = {k: _column(b, k) for k in ("qpos", "qvel", "ctrl", "time")}
+                cols = {k: _column(b, k) for k in ("qpos", "qvel", "ctrl", "time", "qacc_warmstart")}
                 # qpos and qvel adjoin in MuJoCo's state layout: one copy each way
                 assert cols["qvel"] == cols["qpos"] + self.model.nq, cols
                 self._columns = cols
@@ -80,6 +81,9 @@ class MujocoBatchPhysics:
             st[:, q0 : q0 + nqv] = x[:, :nqv]
             st[:, c0 : c0 + m.nu] = x[:, nqv:]
             st[:, self._columns["time"]] = 0.0
+            # else the constraint solver would start from the previous call's answer
+            w0 = self._columns["qacc_warmstart"]
+            st[:, w0 : w0 + m.nv] = 0.0
             b.step(nstep=self.n_substeps)
             out = st[:, q0 : q0 + nqv].astype(np.float32)
         return out.reshape(lead + (nqv,))
