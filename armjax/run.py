@@ -236,10 +236,12 @@ def train(cfg: Any) -> dict:
     from armjax.evaluate import evaluate
 
     t = time.perf_counter()
-    result = evaluate(env, space, trainer, state.params, state.obs_stats,
-                      jax.random.PRNGKey(int(cfg["eval_seed"])), int(cfg["eval_episodes"]))
+    result = None
+    if int(cfg["eval_episodes"]) > 0:  # 0 skips the final evaluation (and its compile)
+        result = evaluate(env, space, trainer, state.params, state.obs_stats,
+                          jax.random.PRNGKey(int(cfg["eval_seed"])), int(cfg["eval_episodes"]))
+        (run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     eval_s = time.perf_counter() - t
-    (run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     if cfg.get("video"):
         from armjax.render import render_policy_video
 
@@ -347,7 +349,6 @@ def load_run(run_dir: Path) -> Run:
 
 
 def print_summary(s: dict) -> None:
-    det, sto = s["eval"]["deterministic"], s["eval"]["stochastic"]
     lines = [
         f"run           {s['run_dir']}",
         f"task          {s['env']}  physics={s['physics']}  action_space={s['action_space']}  envs={s['num_envs']}",
@@ -355,10 +356,16 @@ def print_summary(s: dict) -> None:
         + (f" (resumed at {s['resumed_at_iteration']})" if s["resumed_at_iteration"] is not None else ""),
         f"time          compile {s['compile_s']:.1f} s   train {s['train_s']:.1f} s   eval {s['eval_s']:.1f} s",
         f"throughput    {s['env_steps_per_s']:,} env steps/s (rollout + update)",
-        f"eval ({det['episodes']} episodes)   success    collision   final dist mean / p95   length",
-        f"  deterministic   {det['success_rate']:7.1%}    {det['collision_rate']:7.1%}    "
-        f"{det['final_distance_mean'] * 100:6.2f} / {det['final_distance_p95'] * 100:5.2f} cm    {det['episode_length_mean']:5.1f}",
-        f"  stochastic      {sto['success_rate']:7.1%}    {sto['collision_rate']:7.1%}    "
-        f"{sto['final_distance_mean'] * 100:6.2f} / {sto['final_distance_p95'] * 100:5.2f} cm    {sto['episode_length_mean']:5.1f}",
     ]
+    if s["eval"] is None:
+        lines.append("eval          skipped (eval_episodes=0)")
+    else:
+        det = s["eval"]["deterministic"]
+        lines.append(f"eval ({det['episodes']} episodes)   success    collision   final dist mean / p95   length")
+        for mode in ("deterministic", "stochastic"):
+            e = s["eval"][mode]
+            lines.append(
+                f"  {mode:14s}  {e['success_rate']:7.1%}    {e['collision_rate']:7.1%}    "
+                f"{e['final_distance_mean'] * 100:6.2f} / {e['final_distance_p95'] * 100:5.2f} cm    "
+                f"{e['episode_length_mean']:5.1f}")
     print("\n".join(lines))

@@ -64,8 +64,10 @@ def test_run_directory_and_bitwise_resume_after_sigkill(reference_run):
     cfg = yaml.safe_load((full / "config.yaml").read_text())
     assert cfg["ppo"]["num_envs"] == 64 and cfg["env"]["name"] == "arm_reach"
 
-    # the same run, killed with SIGKILL once a few checkpoints exist
-    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, STEPS, "run_name=killed"]
+    # the same run, killed with SIGKILL once a few checkpoints exist (without
+    # the final evaluation, which the training does not depend on)
+    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, STEPS, "run_name=killed",
+           "eval_episodes=0"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ckpts = tmp_path / "killed" / "checkpoints"
     deadline = time.time() + 120
@@ -80,7 +82,8 @@ def test_run_directory_and_bitwise_resume_after_sigkill(reference_run):
     assert killed_rows < 40
 
     out = _train(tmp_path, "resume=" + str(tmp_path / "killed"))
-    assert "resumed at" in out.stdout
+    assert "resumed at" in out.stdout and "eval          skipped" in out.stdout
+    assert not (tmp_path / "killed" / "eval.json").exists()
     resumed = _metrics(tmp_path / "killed")
     reference = _metrics(full)
     assert [r["iteration"] for r in resumed] == list(range(1, 41))

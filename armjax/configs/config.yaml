@@ -21,7 +21,7 @@ resume: null            # runs/<name>: continue that run from its last checkpoin
 init_from: null         # runs/<name>: start from its parameters and normalizer
 chunk_iterations: 10    # PPO iterations per compiled host call
 checkpoint_every: 50    # iterations (rounded up to whole chunks)
-eval_episodes: 1000
+eval_episodes: 1000     # final evaluation episodes (0: none)
 eval_seed: 12345
 video: false            # write runs/<name>/video.mp4 at the end
 # JAX persistent compilation cache (null: off); $ARMJAX_COMPILE_CACHE moves it
