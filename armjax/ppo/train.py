@@ -222,13 +222,10 @@ def make_train(
             curriculum=CurriculumState.zeros(),
         )
 
-    def truncated_values(ts: TrainState, state: State) -> jax.Array:
-        return values_where(
-            lambda obs: network.apply(ts.params, normalize(ts.obs_stats, obs), method=ActorCritic.value),
-            state.info["final_obs"], state.truncation > 0, max_resets,
-        )
-
     def rollout(ts: TrainState, key: jax.Array):
+        def value_of(raw_obs):
+            return network.apply(ts.params, normalize(ts.obs_stats, raw_obs), method=ActorCritic.value)
+
         def step(carry, k):
             env_state, running_return = carry
             obs = normalize(ts.obs_stats, env_state.obs)
@@ -237,7 +234,9 @@ def make_train(
             logp = space.log_prob(dist, action)
             next_state = v_step(env_state, space.decode(action, env, env_state))
             if c.bootstrap_truncation:
-                final_value = truncated_values(ts, next_state)
+                final_value = values_where(
+                    value_of, next_state.info["final_obs"], next_state.truncation > 0, max_resets
+                )
             else:
                 final_value = jnp.zeros_like(value)
             reward = next_state.reward
