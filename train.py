@@ -14,11 +14,11 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
+from armjax.run import print_summary, train  # also registers the config's resolvers
+
 
 @hydra.main(config_path="armjax/configs", config_name="config", version_base=None)
 def main(cfg: DictConfig) -> None:
-    from armjax.run import print_summary, train
-
     try:
         summary = train(cfg)
     except (ValueError, FileNotFoundError, FileExistsError) as e:

@@ -56,6 +56,23 @@ def _plain(cfg: Any) -> dict:
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
+def per_backend(backend: str, cpu_value: Any, accelerator_value: Any) -> Any:
+    """Config resolver `${armjax.per_backend:${physics.backend},A,B}`: A where
+    the physics is MuJoCo C (the CPU path), B where it is MJX (`auto` on an
+    accelerator). An unknown backend gives A; `build` then names it."""
+    mjx = backend == "mjx" or (backend == "auto" and jax.default_backend() != "cpu")
+    return accelerator_value if mjx else cpu_value
+
+
+def _register_resolvers() -> None:
+    from omegaconf import OmegaConf
+
+    OmegaConf.register_new_resolver("armjax.per_backend", per_backend, replace=True)
+
+
+_register_resolvers()
+
+
 def compose(overrides: list[str] | None = None) -> dict:
     """The config `python train.py <overrides>` would run, as a plain dict.
 

@@ -337,6 +337,18 @@ def test_env_like_applies_the_evaluation_conditions():
     assert not nominal.dynamics.enabled and nominal.config.obs_noise["qpos"] == 0.0
 
 
+def test_obstacle_preset_scales_with_the_backend():
+    from armjax.run import compose
+
+    cpu = compose(["env=arm_reach_obstacles", "physics=mujoco"])
+    mjx = compose(["env=arm_reach_obstacles", "physics=mjx"])
+    assert (cpu["ppo"]["num_envs"], float(cpu["total_env_steps"])) == (1024, 30e6)
+    assert (mjx["ppo"]["num_envs"], float(mjx["total_env_steps"])) == (2048, 60e6)
+    auto = compose(["env=arm_reach_obstacles"])  # this CPU: the MuJoCo C figures
+    assert auto["ppo"]["num_envs"] == 1024
+    assert compose(["env=arm_reach_obstacles", "physics=mjx", "ppo.num_envs=64"])["ppo"]["num_envs"] == 64
+
+
 # -------------------------------------------------------------- warm start
 def test_warm_start_embeds_a_reach_policy_into_the_obstacle_task(tmp_path):
     from armjax.run import build, compose, warm_start

@@ -12,9 +12,14 @@
 defaults:
   - override /ppo: arm_reach_obstacles
   - override /curriculum: obstacles
-total_env_steps: 30e6
+# on an accelerator (MJX), twice the envs for twice the steps: the same 1831
+# PPO iterations with twice the samples in each, at about the same wall time
+# (measured on one H100, four runs sharing it, seeds 0 / 1: 98.4% / 1.0%,
+# 99.0% / 0.7%; the 1024-env setting there: 97.9-99.0% / 0.5-1.2%, seeds 0-3)
+total_env_steps: ${armjax.per_backend:${physics.backend},30e6,60e6}
 ppo:
   anneal_lr: true
+  num_envs: ${armjax.per_backend:${physics.backend},1024,2048}
 env:
   name: arm_reach_obstacles
   scene: scene_reach
