@@ -1,21 +1,21 @@
 # @package _global_
 # Reach among 1-3 obstacles; a collision ends the episode.
-# Shipped: the obstacle curriculum, 30M env steps with a linearly annealed
-# learning rate, the proximity term faded within 10 cm of the target.
-# Measured (1000 held-out scenes, success / collisions): 2-core CPU seeds
-# 0 / 1 / 2: 98.0% / 1.0%, 98.4% / 0.6%, 98.8% / 0.6% (920-1030 s of training
-# at 29-33k env steps/s on a slow day; 780-870 s in earlier sessions); one
-# H100, seeds 0 / 1, three runs sharing it: 97.9% / 1.1%, 98.0% / 1.2%.
+# Shipped: the obstacle curriculum, a linearly annealed learning rate, the
+# proximity term faded within 10 cm of the target; 1024 envs x 30M env steps
+# on the CPU, 2048 x 60M (the same 1831 PPO iterations) under MJX.
+# Measured (1000 held-out scenes, success / collisions), 2-core CPU, six
+# seeds: 98.0% / 1.0%, 98.4% / 0.6%, 98.8% / 0.6%, 98.1% / 0.9%, 97.3% /
+# 1.7%, 97.9% / 1.2% (the last three after the session-5 speed-ups: 841-925 s
+# for the whole command); one H100, 2048 envs, seeds 0 / 1 (four runs
+# sharing it): 98.4% / 1.0%, 99.0% / 0.7%; seed 2 alone compiled in 46 s and
+# trained in 50 s. 1024 envs on the H100 (seeds 0-3): 97.9-99.0% / 0.5-1.2%.
 # Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200 97.4% /
 # 1.1-1.3% (timeouts hovering 3-4 cm from targets that lie inside the
 # margin: 7-15 per 1000). 12M steps without annealing: 92.5-94.5% / 2.4-2.8%.
 defaults:
   - override /ppo: arm_reach_obstacles
   - override /curriculum: obstacles
-# on an accelerator (MJX), twice the envs for twice the steps: the same 1831
-# PPO iterations with twice the samples in each, at about the same wall time
-# (measured on one H100, four runs sharing it, seeds 0 / 1: 98.4% / 1.0%,
-# 99.0% / 0.7%; the 1024-env setting there: 97.9-99.0% / 0.5-1.2%, seeds 0-3)
+# MJX: twice the samples per iteration at about the same GPU time
 total_env_steps: ${armjax.per_backend:${physics.backend},30e6,60e6}
 ppo:
   anneal_lr: true
