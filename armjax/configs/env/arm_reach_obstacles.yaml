@@ -3,10 +3,11 @@
 # Shipped: the obstacle curriculum, a linearly annealed learning rate, the
 # proximity term faded within 10 cm of the target; 1024 envs x 30M env steps
 # on the CPU, 2048 x 60M (the same 1831 PPO iterations) under MJX.
-# Measured (1000 held-out scenes, success / collisions), 2-core CPU, six
-# seeds: 98.0% / 1.0%, 98.4% / 0.6%, 98.8% / 0.6%, 98.1% / 0.9%, 97.3% /
-# 1.7%, 97.9% / 1.2% (the last three after the session-5 speed-ups: 841-925 s
-# for the whole command); one H100, 2048 envs, seeds 0 / 1 (four runs
+# Measured (1000 held-out scenes, success / collisions), 2-core CPU, eight
+# runs (seeds 0-2, then 0-4 after the session-5 speed-ups): 98.0% / 1.0%,
+# 98.4% / 0.6%, 98.8% / 0.6%; 98.1% / 0.9%, 97.3% / 1.7%, 97.9% / 1.2%,
+# 97.3% / 1.5%, 98.9% / 0.7% (mean 98.1% / 1.0%; the whole command 841-925 s
+# on an otherwise idle VM); one H100, 2048 envs, seeds 0 / 1 (four runs
 # sharing it): 98.4% / 1.0%, 99.0% / 0.7%; seed 2 alone compiled in 46 s and
 # trained in 50 s. 1024 envs on the H100 (seeds 0-3): 97.9-99.0% / 0.5-1.2%.
 # Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200 97.4% /
