@@ -37,8 +37,8 @@ def segment_segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Arra
 
     Written per coordinate, without reductions over the last axis: XLA:CPU
     then evaluates the whole formula as one elementwise loop, where sums
-    over a size-3 axis would each be a kernel of their own (measured on the
-    obstacle env's reset, 64 envs x 2 poses x 336 pairs: ~3x faster).
+    over a size-3 axis would each be a kernel of their own (measured: the
+    obstacle env's control step at 1024 envs takes 0.88x the time).
     """
     p1, q1, p2, q2 = map(_unstack, (p1, q1, p2, q2))
     d1 = tuple(q - p for q, p in zip(q1, p1))

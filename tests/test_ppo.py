@@ -48,7 +48,7 @@ def test_values_where_evaluates_only_the_masked_rows(cut):
     from armjax.ppo.train import values_where
 
     obs = jax.random.normal(jax.random.PRNGKey(cut), (20, 5))
-    mask = jnp.arange(20) % 20 >= 20 - cut  # `cut` rows set: none, a few, more than max_rows, all
+    mask = jnp.arange(20) >= 20 - cut  # `cut` rows set: none, a few, as many as max_rows, all
     mask = jax.random.permutation(jax.random.PRNGKey(1), mask)
     rows = []
 

@@ -5,9 +5,9 @@ JAX lacks the hook) hands the whole (vmapped) batch to the host in one call;
 `mujoco.batch.Batch` then steps every simulation on all cores. The batch is
 scratch space: each call writes the complete integration state in (the
 solver's warm start zeroed) and reads it back out, so the callback is a pure
-function of its inputs. Per-arm model
-fields (domain randomization) are written the same way: every call writes
-every expanded field, so no call sees what an earlier one left behind.
+function of its inputs. Per-arm model fields (domain randomization) are
+written the same way: every call writes every expanded field, so no call sees
+what an earlier one left behind.
 """
 
 from __future__ import annotations
