@@ -14,11 +14,13 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
-from armjax.run import print_summary, train  # also registers the config's resolvers
+import armjax.resolvers  # noqa: F401 (registers the resolvers the configs use)
 
 
 @hydra.main(config_path="armjax/configs", config_name="config", version_base=None)
 def main(cfg: DictConfig) -> None:
+    from armjax.run import print_summary, train
+
     try:
         summary = train(cfg)
     except (ValueError, FileNotFoundError, FileExistsError) as e:

@@ -24,7 +24,7 @@ import jax
 import numpy as np
 import yaml
 
-from armjax import checkpoint, curriculum, envs, spaces
+from armjax import checkpoint, curriculum, envs, resolvers, spaces  # noqa: F401 (resolvers: registers them)
 from armjax.envs.base import Env
 from armjax.ppo import PPOConfig, Trainer, TrainState, make_train
 from armjax.spaces.base import ActionSpace
@@ -54,23 +54,6 @@ def _plain(cfg: Any) -> dict:
 
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
-
-
-def per_backend(backend: str, cpu_value: Any, accelerator_value: Any) -> Any:
-    """Config resolver `${armjax.per_backend:${physics.backend},A,B}`: A where
-    the physics is MuJoCo C (the CPU path), B where it is MJX (`auto` on an
-    accelerator). An unknown backend gives A; `build` then names it."""
-    mjx = backend == "mjx" or (backend == "auto" and jax.default_backend() != "cpu")
-    return accelerator_value if mjx else cpu_value
-
-
-def _register_resolvers() -> None:
-    from omegaconf import OmegaConf
-
-    OmegaConf.register_new_resolver("armjax.per_backend", per_backend, replace=True)
-
-
-_register_resolvers()
 
 
 def compose(overrides: list[str] | None = None) -> dict:
