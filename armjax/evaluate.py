@@ -118,13 +118,33 @@ def make_actor(trainer, space, env, params, obs_stats, deterministic: bool):
 def evaluate(
     env: Env, space, trainer, params, obs_stats, key: jax.Array, episodes: int = 1000
 ) -> dict[str, dict[str, float]]:
-    """`{"deterministic": {...}, "stochastic": {...}}` over `episodes` each."""
-    result = {}
-    for name, det in (("deterministic", True), ("stochastic", False)):
-        act = make_actor(trainer, space, env, params, obs_stats, det)
-        run = jax.jit(lambda k: rollout_episodes(env, act, k, episodes)[0])
-        result[name] = summarize(run(key))
-    return result
+    """`{"deterministic": {...}, "stochastic": {...}}` over the same `episodes` scenes.
+
+    Both modes play in one batch of 2 × `episodes` environments (the first
+    half takes the policy's mode, the second samples), so the evaluation is
+    one compile; each half computes exactly what a rollout of its mode alone
+    would.
+    """
+
+    def run(key: jax.Array):
+        k_reset, k_act = jax.random.split(key)
+        scenes = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
+        states = jax.tree.map(lambda x: jnp.concatenate([x, x]), scenes)
+
+        def act(states: State, k: jax.Array) -> jax.Array:
+            obs = states.obs
+            raw = jax.tree.map(
+                lambda a, b: jnp.concatenate([a, b]),
+                trainer.policy(params, obs_stats, obs[:episodes]),
+                trainer.policy(params, obs_stats, obs[episodes:], k),
+            )
+            return space.decode(raw, env, states)
+
+        return rollout_episodes(env, act, k_act, 2 * episodes, states=states)[0]
+
+    out = jax.device_get(jax.jit(run)(key))
+    halves = {"deterministic": slice(0, episodes), "stochastic": slice(episodes, None)}
+    return {mode: summarize({k: v[h] for k, v in out.items()}) for mode, h in halves.items()}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -136,3 +136,17 @@ def test_evaluate_cli_and_video(reference_run, tmp_path):
     assert video.stat().st_size > 1000
     bad = subprocess.run([sys.executable, "-m", "armjax.evaluate", str(tmp_path / "nope")], capture_output=True, text=True)
     assert bad.returncode == 2 and "not a run directory" in bad.stderr
+
+
+@pytest.mark.slow
+def test_evaluate_plays_both_modes_as_their_own_rollouts_would(reference_run):
+    from armjax.evaluate import evaluate, make_actor, rollout_episodes, summarize
+    from armjax.run import load_run
+
+    run = load_run(reference_run[0] / "full")
+    key = jax.random.PRNGKey(7)
+    both = evaluate(run.env, run.space, run.trainer, run.params, run.obs_stats, key, 12)
+    for mode, det in (("deterministic", True), ("stochastic", False)):
+        act = make_actor(run.trainer, run.space, run.env, run.params, run.obs_stats, det)
+        alone = summarize(jax.jit(lambda k: rollout_episodes(run.env, act, k, 12)[0])(key))
+        assert both[mode] == pytest.approx(alone, rel=1e-5, abs=1e-6), mode
