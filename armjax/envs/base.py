@@ -10,8 +10,7 @@ ended, so PPO can bootstrap from it on truncation.
 from __future__ import annotations
 
 import abc
-import functools
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -122,8 +121,7 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
     def nothing(states: State) -> State:
         return states.replace(info={**states.info, "final_obs": states.obs})
 
-    def compact(size: int, states: State) -> State:
-        idx = jnp.nonzero(ended, size=size, fill_value=n)[0]
+    def compact(idx: jax.Array, states: State) -> State:
         safe = jnp.minimum(idx, n - 1)
         keys = jax.vmap(jax.random.split)(states.info["rng"][safe])
         fresh = jax.vmap(env.reset)(keys[:, 1], jax.tree.map(lambda x: x[safe], task))
@@ -146,8 +144,29 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
         )
 
     sizes = sorted({max(1, max_resets // 2), max_resets})
-    branches = [nothing] + [functools.partial(compact, k) for k in sizes] + [everything]
-    count = ended.sum()
-    # the smallest branch that holds every ended episode
-    tier = jnp.sum(count > jnp.asarray([0] + sizes))
-    return jax.lax.switch(tier, branches, states)
+    return switch_on_count(ended, sizes, nothing, compact, everything, states)
+
+
+def switch_on_count(
+    mask: jax.Array,
+    sizes: list[int],
+    none: Callable[[Any], Any],
+    compact: Callable[[jax.Array, Any], Any],
+    every: Callable[[Any], Any],
+    operand: Any,
+) -> Any:
+    """Work on the set rows of a (N,) `mask` at a cost that follows their count.
+
+    `none(operand)` if no row is set; else `compact(idx, operand)` with `idx`
+    the set rows' indices padded with N to the smallest of `sizes` that holds
+    them all (scatter with `mode="drop"` to ignore the padding; each size is a
+    compile of `compact`); else `every(operand)`.
+    """
+    n = mask.shape[0]
+
+    def branch(size: int) -> Callable[[Any], Any]:
+        return lambda x: compact(jnp.nonzero(mask, size=size, fill_value=n)[0], x)
+
+    branches = [none] + [branch(k) for k in sizes] + [every]
+    tier = jnp.sum(mask.sum() > jnp.asarray([0] + list(sizes)))
+    return jax.lax.switch(tier, branches, operand)

@@ -24,7 +24,7 @@ from flax import struct
 
 from armjax import curriculum as curriculum_lib
 from armjax.curriculum import CurriculumConfig, CurriculumState
-from armjax.envs.base import Env, State, vector_step
+from armjax.envs.base import Env, State, switch_on_count, vector_step
 from armjax.normalize import RunningStats
 from armjax.ppo import losses
 from armjax.ppo.networks import ActorCritic
@@ -148,21 +148,16 @@ def values_where(
     """
     n = mask.shape[0]
 
-    def none(_):
-        return jnp.zeros(n)
-
-    def some(_):
-        idx = jnp.nonzero(mask, size=max_rows, fill_value=n)[0]
+    def some(idx: jax.Array, _) -> jax.Array:
         v = value_fn(obs[jnp.minimum(idx, n - 1)])
         return jnp.zeros(n).at[idx].set(v, mode="drop")
 
-    def every(_):
+    def every(_) -> jax.Array:
         return jnp.where(mask, value_fn(obs), 0.0)
 
     if max_rows >= n:
         return every(None)
-    tier = jnp.sum(mask.sum() > jnp.asarray([0, max_rows]))
-    return jax.lax.switch(tier, [none, some, every], None)
+    return switch_on_count(mask, [max_rows], lambda _: jnp.zeros(n), some, every, None)
 
 
 def make_train(
