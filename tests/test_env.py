@@ -27,6 +27,19 @@ def test_reset_and_step_shapes_and_dtypes(reach_env, obstacle_env):
         assert np.isfinite(np.asarray(s.obs)).all()
 
 
+def test_target_fine_scale_adds_the_centimetre_scale_target_vector():
+    env = envs.make("arm_reach", physics="mujoco", target_fine_scale=0.05)
+    assert env.observation_size == 28 + 3
+    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    ee = env.chain.ee_pos(s.physics.qpos)
+    s = s.replace(info={**s.info, "target": ee + jnp.array([0.01, -0.03, 0.2])})
+    out = jax.jit(env.step_episode)(s, jnp.zeros(6))
+    to_target = out.info["target"] - env.chain.ee_pos(out.physics.qpos)
+    np.testing.assert_allclose(out.obs[28:], np.tanh(np.asarray(to_target) / 0.05), atol=1e-6)
+    with pytest.raises(ValueError, match="target_fine_scale"):
+        envs.make("arm_reach", physics="mujoco", target_fine_scale=-1.0)
+
+
 def test_same_key_same_trajectory(obstacle_env):
     env = obstacle_env
 

@@ -53,6 +53,9 @@ class ReachConfig:
     init_noise: float = 0.1  # start pose: home ± this, rad
     velocity_limits: tuple[float, ...] = (3.14, 3.14, 3.14, 2.6, 2.6, 2.6)
     velocity_obs_scale: float = 5.0  # observation: tanh(qvel / scale)
+    # m; > 0 adds tanh(end-effector→target / scale): the same vector at a
+    # centimetre scale, where the workspace-scaled one is nearly zero
+    target_fine_scale: float = 0.0
     joint_limit_fraction: float = 0.95
     table_height: float = 0.0
     table_collision: bool = True
@@ -174,6 +177,8 @@ class ArmReach(Env):
             raise ValueError(f"action_noise must be >= 0, got {config.action_noise}")
         if config.history < 1:
             raise ValueError(f"history must be >= 1, got {config.history}")
+        if config.target_fine_scale < 0:
+            raise ValueError(f"target_fine_scale must be >= 0 (0: off), got {config.target_fine_scale}")
         self._noisy_obs = any(v > 0 for v in self._obs_noise.values())
         self._needs_noise_key = self._noisy_obs or config.action_noise > 0
 
@@ -192,6 +197,8 @@ class ArmReach(Env):
         size = 28 + (8 * SLOT_COUNT + 4 if self.has_obstacles else 0)
         if self.has_obstacles and self.config.link_clearance_obs:
             size += len(self.chain.capsule_body)
+        if self.config.target_fine_scale > 0:
+            size += 3
         return size
 
     @property
@@ -429,6 +436,8 @@ class ArmReach(Env):
             seen_dist[None] / r,
             info["prev_action"],
         ]
+        if c.target_fine_scale > 0:
+            parts.append(jnp.tanh(to_target / c.target_fine_scale))
         if self.has_obstacles:
             nearest = jnp.argmin(per_slot)
             clearance = per_slot[nearest]
