@@ -55,7 +55,7 @@ class ReachConfig:
     velocity_obs_scale: float = 5.0  # observation: tanh(qvel / scale)
     # m; > 0 adds tanh(end-effector→target / scale): the same vector at a
     # centimetre scale, where the workspace-scaled one is nearly zero.
-    # Measured (obstacle preset + 0.05, four 2-core CPU runs, 1000 held-out
+    # Measured (obstacle preset + 0.05, five 2-core CPU runs, 1000 held-out
     # scenes): time-outs 2-6 instead of 4-16 (policies hovering 2-3 cm short
     # of the target), but collisions 1.1-1.7 % instead of 0.6-1.7 %
     target_fine_scale: float = 0.0
