@@ -16,9 +16,9 @@ def per_backend(backend: str, cpu_value: Any, accelerator_value: Any) -> Any:
     MuJoCo C (the CPU path), B where it is MJX (`auto` on an accelerator).
     An unknown backend gives A; `armjax.run.build` then names it."""
     if backend == "auto":
-        import jax
+        from armjax.physics import resolve  # imports JAX: only when it must decide
 
-        backend = "mujoco" if jax.default_backend() == "cpu" else "mjx"
+        backend = resolve(backend)
     return accelerator_value if backend == "mjx" else cpu_value
 
 
