@@ -24,15 +24,23 @@ class IncompatibleCheckpoint(ValueError):
 
 def manager(directory: Path, max_to_keep: int = 3) -> ocp.CheckpointManager:
     options = ocp.CheckpointManagerOptions(
-        max_to_keep=max_to_keep, enable_async_checkpointing=False, create=True
+        max_to_keep=max_to_keep, enable_async_checkpointing=True, create=True
     )
     return ocp.CheckpointManager(Path(directory).resolve(), options=options)
 
 
-def save(mngr: ocp.CheckpointManager, step: int, state: Any) -> None:
-    tree = serialization.to_state_dict(jax.device_get(state))
+def save(mngr: ocp.CheckpointManager, step: int, state: Any, wait: bool = True) -> None:
+    """Writes `state` as step `step`; with `wait=False` the write finishes in the background.
+
+    The state is copied to host memory first: on the CPU `device_get` may
+    return views of buffers that the next (donating) training call reuses.
+    A background write is complete once `mngr.wait_until_finished()` returns
+    (the next `save` waits for it too).
+    """
+    tree = serialization.to_state_dict(jax.tree.map(np.array, jax.device_get(state)))
     mngr.save(step, args=ocp.args.StandardSave(tree))
-    mngr.wait_until_finished()
+    if wait:
+        mngr.wait_until_finished()
 
 
 def _describe(tree: Any) -> dict[str, tuple]:

@@ -115,18 +115,17 @@ def make_actor(trainer, space, env, params, obs_stats, deterministic: bool):
     return act
 
 
-def evaluate(
-    env: Env, space, trainer, params, obs_stats, key: jax.Array, episodes: int = 1000
-) -> dict[str, dict[str, float]]:
-    """`{"deterministic": {...}, "stochastic": {...}}` over the same `episodes` scenes.
+def evaluation(env: Env, space, trainer, episodes: int) -> Callable[..., dict[str, jax.Array]]:
+    """The pure program behind `evaluate`: `(params, obs_stats, key) -> per-episode outcomes`.
 
-    Both modes play in one batch of 2 × `episodes` environments (the first
-    half takes the policy's mode, the second samples), so the evaluation is
-    one compile; each half computes exactly what a rollout of its mode alone
-    would.
+    Both modes play in one batch of 2 × `episodes` environments over the same
+    scenes (the first half takes the policy's mode, the second samples), so
+    the evaluation is one compile; each half computes exactly what a rollout
+    of its mode alone would. The parameters are arguments, not constants, so
+    the program can be compiled before training has produced them.
     """
 
-    def run(key: jax.Array):
+    def run(params, obs_stats, key: jax.Array) -> dict[str, jax.Array]:
         k_reset, k_act = jax.random.split(key)
         scenes = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
         states = jax.tree.map(lambda x: jnp.concatenate([x, x]), scenes)
@@ -142,7 +141,20 @@ def evaluate(
 
         return rollout_episodes(env, act, k_act, 2 * episodes, states=states)[0]
 
-    out = jax.device_get(jax.jit(run)(key))
+    return run
+
+
+def evaluate(
+    env: Env, space, trainer, params, obs_stats, key: jax.Array, episodes: int = 1000,
+    program: Callable[..., dict[str, jax.Array]] | None = None,
+) -> dict[str, dict[str, float]]:
+    """`{"deterministic": {...}, "stochastic": {...}}` over the same `episodes` scenes.
+
+    `program`: `evaluation(env, space, trainer, episodes)` jitted or already
+    compiled (default: jitted here).
+    """
+    program = program or jax.jit(evaluation(env, space, trainer, episodes))
+    out = jax.device_get(program(params, obs_stats, key))
     halves = {"deterministic": slice(0, episodes), "stochastic": slice(episodes, None)}
     return {mode: summarize({k: v[h] for k, v in out.items()}) for mode, h in halves.items()}
 

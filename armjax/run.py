@@ -17,6 +17,7 @@ import json
 import math
 import os
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -26,6 +27,7 @@ import yaml
 
 from armjax import checkpoint, curriculum, envs, resolvers, spaces  # noqa: F401 (resolvers: registers them)
 from armjax.envs.base import Env
+from armjax.evaluate import evaluate, evaluation
 from armjax.ppo import PPOConfig, Trainer, TrainState, make_train
 from armjax.spaces.base import ActionSpace
 
@@ -166,6 +168,7 @@ def _progress(total: int, initial: int, enabled: bool):
 
 def train(cfg: Any) -> dict:
     """Runs (or resumes) a training run; returns its summary."""
+    t_start = time.perf_counter()
     cfg = _plain(cfg)
     resume_dir = Path(cfg["resume"]) if cfg.get("resume") else None
     if resume_dir is not None:
@@ -189,10 +192,25 @@ def train(cfg: Any) -> dict:
     chunk = max(1, min(int(cfg["chunk_iterations"]), pc.num_iterations))
     total_iters = math.ceil(pc.num_iterations / chunk) * chunk
     ckpt_every = max(chunk, math.ceil(int(cfg["checkpoint_every"]) / chunk) * chunk)
+    episodes = int(cfg["eval_episodes"])  # 0 skips the final evaluation (and its compile)
+    eval_key = jax.random.PRNGKey(int(cfg["eval_seed"]))
 
+    # The programs compile side by side, from the state's shapes alone: init
+    # with the training program, and on an accelerator the final evaluation
+    # while training runs (its host cores are idle then; a CPU's are not).
+    pool = ThreadPoolExecutor(2)
     key = jax.random.PRNGKey(int(cfg["seed"]))
-    init = jax.jit(trainer.init)
-    state = init(key)
+    init = pool.submit(lambda: jax.block_until_ready(jax.jit(trainer.init)(key)))
+    shapes = jax.eval_shape(trainer.init, key)
+    program = None
+    if episodes > 0:
+        program = jax.jit(evaluation(env, space, trainer, episodes))
+        if jax.default_backend() != "cpu":
+            program = pool.submit(lambda: program.lower(shapes.params, shapes.obs_stats, eval_key).compile())
+    t0 = time.perf_counter()
+    iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0).lower(shapes, chunk).compile()
+    compile_s = time.perf_counter() - t0
+    state = init.result()
     mngr = checkpoint.manager(run_dir / "checkpoints")
     resumed_at = None
     if resume_dir is not None and mngr.latest_step() is not None:
@@ -200,15 +218,12 @@ def train(cfg: Any) -> dict:
         resumed_at = int(state.iteration)
     elif cfg.get("init_from"):
         state = warm_start(state, Path(cfg["init_from"]))
-
-    t0 = time.perf_counter()
-    iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0).lower(state, chunk).compile()
-    compile_s = time.perf_counter() - t0
+    setup_s = time.perf_counter() - t_start
 
     log = MetricsLog(run_dir, resumed_at)
     start_iter = int(state.iteration)
     bar = _progress(total_iters * pc.steps_per_iteration, start_iter * pc.steps_per_iteration, cfg.get("progress", True))
-    train_s = 0.0
+    train_s = checkpoint_s = 0.0
     last: dict = {}
     it = start_iter
     try:
@@ -227,19 +242,24 @@ def train(cfg: Any) -> dict:
                 bar.set_postfix(sps=f"{chunk * pc.steps_per_iteration / (time.perf_counter() - t):,.0f}",
                                 ret=f"{last['episode_return']:.2f}", succ=f"{last['success_rate']:.3f}")
             if it % ckpt_every == 0 or it >= total_iters:
-                checkpoint.save(mngr, it, state)
+                t = time.perf_counter()
+                checkpoint.save(mngr, it, state, wait=False)
+                checkpoint_s += time.perf_counter() - t
     finally:
         if bar is not None:
             bar.close()
         log.close()
-
-    from armjax.evaluate import evaluate
+        t = time.perf_counter()
+        mngr.wait_until_finished()
+        checkpoint_s += time.perf_counter() - t
+        pool.shutdown(wait=False, cancel_futures=True)
 
     t = time.perf_counter()
     result = None
-    if int(cfg["eval_episodes"]) > 0:  # 0 skips the final evaluation (and its compile)
-        result = evaluate(env, space, trainer, state.params, state.obs_stats,
-                          jax.random.PRNGKey(int(cfg["eval_seed"])), int(cfg["eval_episodes"]))
+    if program is not None:
+        if isinstance(program, Future):
+            program = program.result()
+        result = evaluate(env, space, trainer, state.params, state.obs_stats, eval_key, episodes, program)
         (run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     eval_s = time.perf_counter() - t
     if cfg.get("video"):
@@ -256,10 +276,15 @@ def train(cfg: Any) -> dict:
         "num_envs": pc.num_envs,
         "iterations": it,
         "env_steps": int(state.env_steps),
+        # setup: config, model, env, network init and the compiles (wall);
+        # compile: the training program's, which overlaps the rest of setup
+        "setup_s": round(setup_s, 2),
         "compile_s": round(compile_s, 2),
         "train_s": round(train_s, 2),
+        "checkpoint_s": round(checkpoint_s, 2),
         "env_steps_per_s": round((it - start_iter) * pc.steps_per_iteration / max(train_s, 1e-9)),
         "eval_s": round(eval_s, 2),
+        "total_s": round(time.perf_counter() - t_start, 2),
         "resumed_at_iteration": resumed_at,
         "final_training_success": last.get("success_rate"),
         "eval": result,
@@ -354,7 +379,8 @@ def print_summary(s: dict) -> None:
         f"task          {s['env']}  physics={s['physics']}  action_space={s['action_space']}  envs={s['num_envs']}",
         f"env steps     {s['env_steps']:,} in {s['iterations']} iterations"
         + (f" (resumed at {s['resumed_at_iteration']})" if s["resumed_at_iteration"] is not None else ""),
-        f"time          compile {s['compile_s']:.1f} s   train {s['train_s']:.1f} s   eval {s['eval_s']:.1f} s",
+        f"time          setup {s['setup_s']:.1f} s (compile {s['compile_s']:.1f} s)   train {s['train_s']:.1f} s   "
+        f"checkpoints {s['checkpoint_s']:.1f} s   eval {s['eval_s']:.1f} s   (total {s['total_s']:.1f} s)",
         f"throughput    {s['env_steps_per_s']:,} env steps/s (rollout + update)",
     ]
     if s["eval"] is None:
