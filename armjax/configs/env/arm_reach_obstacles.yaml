@@ -21,6 +21,10 @@ total_env_steps: ${armjax.per_backend:${physics.backend},30e6,60e6}
 ppo:
   anneal_lr: true
   num_envs: ${armjax.per_backend:${physics.backend},1024,2048}
+  # MJX resets every env each step (all 2048 in parallel) instead of a
+  # compacted batch: each compacted size is another compile of the reset
+  # (one H100: training-program compile 48.5 s -> 23.8 s, training 6% slower)
+  max_reset_fraction: ${armjax.per_backend:${physics.backend},0.125,1.0}
 env:
   name: arm_reach_obstacles
   scene: scene_reach
