@@ -17,7 +17,7 @@ import json
 import math
 import os
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -195,18 +195,18 @@ def train(cfg: Any) -> dict:
     episodes = int(cfg["eval_episodes"])  # 0 skips the final evaluation (and its compile)
     eval_key = jax.random.PRNGKey(int(cfg["eval_seed"]))
 
-    # The programs compile side by side, from the state's shapes alone: init
-    # with the training program, and on an accelerator the final evaluation
-    # while training runs (its host cores are idle then; a CPU's are not).
-    pool = ThreadPoolExecutor(2)
+    # The programs compile side by side, from the state's shapes alone: the
+    # training program here, init and then the final evaluation on a worker
+    # (on an accelerator the evaluation's compile may run on into training,
+    # whose host cores are idle)
     key = jax.random.PRNGKey(int(cfg["seed"]))
-    init = pool.submit(lambda: jax.block_until_ready(jax.jit(trainer.init)(key)))
     shapes = jax.eval_shape(trainer.init, key)
+    pool = ThreadPoolExecutor(1)
+    init = pool.submit(lambda: jax.block_until_ready(jax.jit(trainer.init)(key)))
     program = None
     if episodes > 0:
-        program = jax.jit(evaluation(env, space, trainer, episodes))
-        if jax.default_backend() != "cpu":
-            program = pool.submit(lambda: program.lower(shapes.params, shapes.obs_stats, eval_key).compile())
+        evaluate_program = jax.jit(evaluation(env, space, trainer, episodes))
+        program = pool.submit(lambda: evaluate_program.lower(shapes.params, shapes.obs_stats, eval_key).compile())
     t0 = time.perf_counter()
     iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0).lower(shapes, chunk).compile()
     compile_s = time.perf_counter() - t0
@@ -257,9 +257,7 @@ def train(cfg: Any) -> dict:
     t = time.perf_counter()
     result = None
     if program is not None:
-        if isinstance(program, Future):
-            program = program.result()
-        result = evaluate(env, space, trainer, state.params, state.obs_stats, eval_key, episodes, program)
+        result = evaluate(env, space, trainer, state.params, state.obs_stats, eval_key, episodes, program.result())
         (run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     eval_s = time.perf_counter() - t
     if cfg.get("video"):

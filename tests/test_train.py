@@ -63,6 +63,10 @@ def test_run_directory_and_bitwise_resume_after_sigkill(reference_run):
     assert set(ev) == {"deterministic", "stochastic"} and "success_rate" in ev["deterministic"]
     cfg = yaml.safe_load((full / "config.yaml").read_text())
     assert cfg["ppo"]["num_envs"] == 64 and cfg["env"]["name"] == "arm_reach"
+    summary = json.loads((full / "summary.json").read_text())
+    phases = [summary[k] for k in ("setup_s", "train_s", "checkpoint_s", "eval_s")]
+    assert min(phases) >= 0 and summary["compile_s"] <= summary["setup_s"] <= summary["total_s"]
+    assert sum(phases) <= summary["total_s"] + 0.05
 
     # the same run, killed with SIGKILL once a few checkpoints exist (without
     # the final evaluation, which the training does not depend on)
