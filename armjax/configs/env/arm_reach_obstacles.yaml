@@ -7,9 +7,11 @@
 # runs (seeds 0-2, then 0-4 after the session-5 speed-ups): 98.0% / 1.0%,
 # 98.4% / 0.6%, 98.8% / 0.6%; 98.1% / 0.9%, 97.3% / 1.7%, 97.9% / 1.2%,
 # 97.3% / 1.5%, 98.9% / 0.7% (mean 98.1% / 1.0%; the whole command 841-925 s
-# on an otherwise idle VM); one H100, 2048 envs, seeds 0 / 1 (four runs
-# sharing it): 98.4% / 1.0%, 99.0% / 0.7%; seed 2 alone compiled in 46 s and
-# trained in 50 s. 1024 envs on the H100 (seeds 0-3): 97.9-99.0% / 0.5-1.2%.
+# on an otherwise idle VM); session 7, seeds 5-7: 98.5% / 0.8%, 98.6% / 0.4%,
+# 99.0% / 0.6% (whole command 789-870 s). One H100, 2048 envs, seeds 0 / 1
+# (four runs sharing it): 98.4% / 1.0%, 99.0% / 0.7%; seed 5 alone: 99.1% /
+# 0.6% (whole command 162 s), 99.0% / 0.5% with max_reset_fraction 1.0
+# (132 s). 1024 envs on the H100 (seeds 0-3): 97.9-99.0% / 0.5-1.2%.
 # Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200 97.4% /
 # 1.1-1.3% (timeouts hovering 3-4 cm from targets that lie inside the
 # margin: 7-15 per 1000). 12M steps without annealing: 92.5-94.5% / 2.4-2.8%.
@@ -23,7 +25,8 @@ ppo:
   num_envs: ${armjax.per_backend:${physics.backend},1024,2048}
   # MJX resets every env each step (all 2048 in parallel) instead of a
   # compacted batch: each compacted size is another compile of the reset
-  # (one H100: training-program compile 48.5 s -> 23.8 s, training 6% slower)
+  # (one H100, seed 5: training-program compile 48.5 s -> 23.8 s, training
+  # 50.5 s -> 53.4 s)
   max_reset_fraction: ${armjax.per_backend:${physics.backend},0.125,1.0}
 env:
   name: arm_reach_obstacles
