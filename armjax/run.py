@@ -200,9 +200,10 @@ def train(cfg: Any) -> dict:
     # (on an accelerator the evaluation's compile may run on into training,
     # whose host cores are idle)
     key = jax.random.PRNGKey(int(cfg["seed"]))
-    shapes = jax.eval_shape(trainer.init, key)
+    traced_init = jax.jit(trainer.init).trace(key)
+    shapes = traced_init.out_info
     pool = ThreadPoolExecutor(1)
-    init = pool.submit(lambda: jax.block_until_ready(jax.jit(trainer.init)(key)))
+    init = pool.submit(lambda: jax.block_until_ready(traced_init.lower().compile()(key)))
     program = None
     if episodes > 0:
         evaluate_program = jax.jit(evaluation(env, space, trainer, episodes))
