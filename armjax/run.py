@@ -148,8 +148,10 @@ class MetricsLog:
             self._tb.close()
 
 
-def _rows(metrics: dict, start_iteration: int, wall: float) -> list[dict]:
+def _rows(metrics: dict, start_iteration: int, since: float) -> list[dict]:
+    """One row per iteration; wall_s is the time from `since` to when they are done."""
     m = {k: np.asarray(v) for k, v in jax.device_get(metrics).items()}
+    wall = time.perf_counter() - since
     n = len(m["env_steps"])
     return [
         {"iteration": start_iteration + i + 1, "wall_s": round(wall, 3), **{k: float(v[i]) for k, v in m.items()}}
@@ -224,28 +226,42 @@ def train(cfg: Any) -> dict:
     log = MetricsLog(run_dir, resumed_at)
     start_iter = int(state.iteration)
     bar = _progress(total_iters * pc.steps_per_iteration, start_iter * pc.steps_per_iteration, cfg.get("progress", True))
-    train_s = checkpoint_s = 0.0
+    checkpoint_s = 0.0
     last: dict = {}
     it = start_iter
+    pending = None  # (metrics, first iteration) of the last chunk, not yet logged
+    t_loop = t_flush = time.perf_counter()
+
+    def flush() -> None:
+        # called once the next chunk is dispatched: fetching waits for this
+        # chunk, and writing its rows (tens of ms) no longer stalls the device
+        nonlocal pending, last, t_flush
+        rows = _rows(*pending, since=t_loop + checkpoint_s)
+        pending = None
+        log.write(rows)
+        last = rows[-1]
+        if bar is not None:
+            t = time.perf_counter()
+            bar.update(len(rows) * pc.steps_per_iteration)
+            bar.set_postfix(sps=f"{len(rows) * pc.steps_per_iteration / (t - t_flush):,.0f}",
+                            ret=f"{last['episode_return']:.2f}", succ=f"{last['success_rate']:.3f}")
+            t_flush = t
+
     try:
         while it < total_iters:
-            t = time.perf_counter()
             state, metrics = iterate(state)
-            rows = _rows(metrics, it, 0.0)
-            train_s += time.perf_counter() - t
-            for r in rows:
-                r["wall_s"] = round(train_s, 3)
+            if pending is not None:
+                flush()
+            pending = (metrics, it)
             it += chunk
-            log.write(rows)
-            last = rows[-1]
-            if bar is not None:
-                bar.update(chunk * pc.steps_per_iteration)
-                bar.set_postfix(sps=f"{chunk * pc.steps_per_iteration / (time.perf_counter() - t):,.0f}",
-                                ret=f"{last['episode_return']:.2f}", succ=f"{last['success_rate']:.3f}")
             if it % ckpt_every == 0 or it >= total_iters:
+                # a checkpoint's rows are on disk before it is, so a resumed
+                # metrics.jsonl has every iteration up to the checkpoint
+                flush()
                 t = time.perf_counter()
                 checkpoint.save(mngr, it, state, wait=False)
                 checkpoint_s += time.perf_counter() - t
+        train_s = time.perf_counter() - t_loop - checkpoint_s
     finally:
         if bar is not None:
             bar.close()
