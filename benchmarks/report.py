@@ -213,6 +213,20 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
         lines += table(summary, [c for c in ("cache", "physics", "num_envs", "seeds_solved", "median_time_to_solve_s",
                                              "median_env_steps_to_solve", "median_compile_s") if any(c in r for r in summary)])
         lines += [""]
+    obstacles = {k: v for k, v in docs.items() if k.startswith("obstacles")}
+    if obstacles:
+        lines += ["## The shipped obstacle command (arm_reach_obstacles)", "",
+                  "`python train.py env=arm_reach_obstacles` per seed in a fresh process, its whole wall-clock "
+                  "time taken from outside, then the policy on the 1000 held-out scenes, deterministic "
+                  "(`benchmarks/obstacles.py`).", ""]
+    for name, doc in obstacles.items():
+        lines += [f"### {name}", "", machine_line(doc), ""]
+        lines += table(doc["rows"], ["seed", "physics", "num_envs", "success", "collision", "timeouts", "wall_s",
+                                     "setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s"]) + [""]
+        if doc.get("median"):
+            lines += table([{"seeds": len(doc["rows"]), **doc["median"], "goals": doc.get("goals"),
+                             "seeds_meeting": doc.get("seeds_meeting")}],
+                           ["seeds", "success", "collision", "wall_s", "goals", "seeds_meeting"]) + [""]
     robust = {k: v for k, v in docs.items() if k.startswith("robustness")}
     if robust:
         lines += ["## Robustness (arm_reach_obstacles, held-out scenes)", "",

@@ -11,7 +11,10 @@
 # 99.0% / 0.6% (whole command 789-870 s). One H100, 2048 envs, seeds 0 / 1
 # (four runs sharing it): 98.4% / 1.0%, 99.0% / 0.7%; seed 5 alone: 99.1% /
 # 0.6% (whole command 162 s), 99.0% / 0.5% with max_reset_fraction 1.0
-# (132 s). 1024 envs on the H100 (seeds 0-3): 97.9-99.0% / 0.5-1.2%.
+# (132 s); session 8, seeds 5-7 (programs compiled side by side, checkpoints
+# and metrics written while the GPU works): 99.1% / 0.6%, 99.0% / 0.8%,
+# 99.3% / 0.6% (whole command 102 / 100 / 99 s). 1024 envs on the H100
+# (seeds 0-3): 97.9-99.0% / 0.5-1.2%.
 # Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200 97.4% /
 # 1.1-1.3% (timeouts hovering 3-4 cm from targets that lie inside the
 # margin: 7-15 per 1000). 12M steps without annealing: 92.5-94.5% / 2.4-2.8%.
