@@ -224,9 +224,11 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
         lines += table(doc["rows"], ["seed", "physics", "num_envs", "success", "collision", "timeouts", "wall_s",
                                      "setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s"]) + [""]
         if doc.get("median"):
-            lines += table([{"seeds": len(doc["rows"]), **doc["median"], "goals": doc.get("goals"),
-                             "seeds_meeting": doc.get("seeds_meeting")}],
-                           ["seeds", "success", "collision", "wall_s", "goals", "seeds_meeting"]) + [""]
+            g, met = doc.get("goals", {}), doc.get("seeds_meeting", {})
+            row = {"median of": f"{len(doc['rows'])} seeds", **doc["median"],
+                   "goals": f"≥ {g.get('success')} / ≤ {g.get('collision')} / ≤ {g.get('wall_s')} s",
+                   "seeds meeting each": " / ".join(str(met.get(k, "–")) for k in ("success", "collision", "wall_s"))}
+            lines += table([row], list(row)) + [""]
     robust = {k: v for k, v in docs.items() if k.startswith("robustness")}
     if robust:
         lines += ["## Robustness (arm_reach_obstacles, held-out scenes)", "",
