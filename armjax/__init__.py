@@ -10,7 +10,3 @@ if "MUJOCO_GL" not in os.environ and ctypes.util.find_library("EGL"):
     os.environ["MUJOCO_GL"] = "egl"
 
 __version__ = "0.1.0"
-
-from armjax._threefry import unroll_on_cpu as _unroll_threefry_on_cpu
-
-_unroll_threefry_on_cpu()

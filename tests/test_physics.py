@@ -157,15 +157,3 @@ def test_backends_agree_on_a_trajectory():
         result[backend] = jax.jit(roll)(s)
     np.testing.assert_allclose(result["mujoco"][0], result["mjx"][0], atol=1e-4)
     np.testing.assert_allclose(result["mujoco"][1], result["mjx"][1], atol=1e-4)
-
-
-def test_threefry_is_unrolled_on_cpu_with_unchanged_bits():
-    import armjax  # noqa: F401  (registers the lowering)
-    from jax.extend.random import threefry_2x32
-
-    key = jnp.array([0x13198A2E, 0x03707344], jnp.uint32)
-    count = jnp.array([0x243F6A88, 0x85A308D3], jnp.uint32)
-    hash_ = jax.jit(threefry_2x32)
-    # Random123's known-answer vector for threefry2x32, 20 rounds
-    np.testing.assert_array_equal(np.asarray(hash_(key, count)), np.array([0xC4923A9C, 0x483DF7A0], np.uint32))
-    assert "while" not in hash_.lower(key, count).compile().as_text()
