@@ -59,14 +59,8 @@ def run_seed(seed: int, runs_dir: Path, overrides: list[str], timeout: float) ->
         "collision": heldout["collision_rate"],
         "timeouts": failures.get("timeouts"),
         "wall_s": round(wall, 1),
-        "setup_s": summary["setup_s"],
-        "compile_s": summary["compile_s"],
-        "train_s": summary["train_s"],
-        "checkpoint_s": summary["checkpoint_s"],
-        "eval_s": summary["eval_s"],
-        "env_steps": summary["env_steps"],
-        "num_envs": summary["num_envs"],
-        "physics": summary["physics"],
+        **{k: summary[k] for k in ("setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s",
+                                   "env_steps", "num_envs", "physics")},
         "min_clearance_p5_m": heldout.get("min_clearance_percentiles_m", {}).get("5"),
     }
 

@@ -3,19 +3,11 @@
 # Shipped: the obstacle curriculum, a linearly annealed learning rate, the
 # proximity term faded within 10 cm of the target; 1024 envs x 30M env steps
 # on the CPU, 2048 x 60M (the same 1831 PPO iterations) under MJX.
-# Measured (1000 held-out scenes, success / collisions), 2-core CPU, eight
-# runs (seeds 0-2, then 0-4 after the session-5 speed-ups): 98.0% / 1.0%,
-# 98.4% / 0.6%, 98.8% / 0.6%; 98.1% / 0.9%, 97.3% / 1.7%, 97.9% / 1.2%,
-# 97.3% / 1.5%, 98.9% / 0.7% (mean 98.1% / 1.0%; the whole command 841-925 s
-# on an otherwise idle VM); session 7, seeds 5-7: 98.5% / 0.8%, 98.6% / 0.4%,
-# 99.0% / 0.6% (whole command 789-870 s); session 8 (benchmarks/obstacles.py),
-# seeds 0 / 1: 98.0% / 1.0% (889 and 909 s), 97.7% / 0.8% (833 s).
-# One H100, 2048 envs, seeds 0 / 1 (four runs sharing it): 98.4% / 1.0%, 99.0% / 0.7%; seed 5 alone: 99.1% /
-# 0.6% (whole command 162 s), 99.0% / 0.5% with max_reset_fraction 1.0
-# (132 s); session 8, seeds 5-7 (programs compiled side by side, checkpoints
-# and metrics written while the GPU works): 99.1% / 0.6%, 99.0% / 0.8%,
-# 99.3% / 0.6% (whole command 102 / 100 / 99 s); seeds 0 / 1: 99.2% / 0.5%
-# (100 s), 98.6% / 0.9% (92 s). 1024 envs on the H100 (seeds 0-3):
+# Measured (1000 held-out scenes, success / collisions; per-seed tables from
+# benchmarks/obstacles.py in benchmarks/results/REPORT.md): 2-core CPU,
+# thirteen runs 97.3-99.0% / 0.4-1.7% (mean 98.2% / 0.9%), whole command
+# 789-925 s; one H100, 2048 envs, nine runs 98.4-99.3% / 0.5-1.0%, whole
+# command 92-102 s (the last five). 1024 envs on the H100 (seeds 0-3):
 # 97.9-99.0% / 0.5-1.2%.
 # Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200 97.4% /
 # 1.1-1.3% (timeouts hovering 3-4 cm from targets that lie inside the
