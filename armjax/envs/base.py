@@ -16,6 +16,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from armjax.envs import rng
+
 
 @struct.dataclass
 class PhysicsState:
@@ -66,7 +68,7 @@ class Env(abc.ABC):
     def step(self, state: State, action: jax.Array) -> State:
         """One control step; an episode that ends is replaced by a fresh one."""
         state = self.step_episode(state, action)
-        next_key, reset_key = jax.random.split(state.info["rng"])
+        next_key, reset_key = rng.split(state.info["rng"])
         fresh = self.reset(reset_key, state.info.get("task"))
         return _swap_in(state, fresh, state.done.astype(bool), next_key)
 
@@ -112,7 +114,7 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
     task = states.info.get("task")
 
     def everything(states: State) -> State:
-        keys = jax.vmap(jax.random.split)(states.info["rng"])
+        keys = jax.vmap(rng.split)(states.info["rng"])
         return _swap_in(states, jax.vmap(env.reset)(keys[:, 1], task), ended, keys[:, 0])
 
     if max_resets is None or max_resets >= n:
@@ -123,7 +125,7 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
 
     def compact(idx: jax.Array, states: State) -> State:
         safe = jnp.minimum(idx, n - 1)
-        keys = jax.vmap(jax.random.split)(states.info["rng"][safe])
+        keys = jax.vmap(rng.split)(states.info["rng"][safe])
         fresh = jax.vmap(env.reset)(keys[:, 1], jax.tree.map(lambda x: x[safe], task))
 
         # scatter the fresh episodes over the ended ones (padding is dropped):

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from armjax import geometry, kinematics, physics as physics_lib
-from armjax.envs import robust
+from armjax.envs import rng, robust
 from armjax.envs.base import Env, PhysicsState, State
 
 DEFAULT_REWARD_SCALES = {
@@ -335,6 +335,7 @@ class ArmReach(Env):
         """A fresh episode; `task` (see `default_task`) overrides the config's task parameters."""
         c = self.config
         t = self._task(task)
+        key = rng.typed(key)
         k_start, k_target, k_obs, k_next = jax.random.split(key, 4)
         qpos = jnp.clip(
             self._home + jax.random.uniform(k_start, self._home.shape, minval=-c.init_noise, maxval=c.init_noise),
@@ -344,7 +345,7 @@ class ArmReach(Env):
         target, goal_q = self._sample_target(k_target, t)
         ee = self.chain.ee_pos(qpos)
         info: dict[str, Any] = {
-            "rng": k_next,
+            "rng": rng.raw(k_next),
             "target": target,
             "goal_qpos": goal_q,
             "prev_action": jnp.zeros(self.action_size),
@@ -366,7 +367,8 @@ class ArmReach(Env):
             info["action_queue"] = jnp.zeros((self._delay[1], self.action_size))
         k_noise = None
         if self._needs_noise_key:
-            k_noise, info["noise_rng"] = jax.random.split(jax.random.fold_in(key, 3))
+            k_noise, noise_next = jax.random.split(jax.random.fold_in(key, 3))
+            info["noise_rng"] = rng.raw(noise_next)
         phys = PhysicsState(qpos=qpos, qvel=jnp.zeros(self.model.nv), ctrl=qpos[: self.model.nu])
         frame, _ = self._observe(phys, info, k_noise)
         obs = frame
@@ -471,7 +473,8 @@ class ArmReach(Env):
             applied, info["action_queue"] = robust.delay_action(info["action_queue"], action, info["delay"])
         k_obs = None
         if self._needs_noise_key:
-            k_obs, k_act, info["noise_rng"] = jax.random.split(info["noise_rng"], 3)
+            k_obs, k_act, noise_next = jax.random.split(rng.typed(info["noise_rng"]), 3)
+            info["noise_rng"] = rng.raw(noise_next)
             if c.action_noise > 0:
                 applied = applied + c.action_noise * jax.random.normal(k_act, applied.shape)
                 applied = jnp.clip(applied, -1.0, 1.0)
