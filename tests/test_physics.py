@@ -136,6 +136,18 @@ def test_host_step_does_not_depend_on_earlier_calls():
         np.testing.assert_array_equal(x, y)
 
 
+def test_state_rows_written_in_one_copy_or_field_by_field_agree():
+    ph = physics.make("mujoco", load_model("scene_reach"), 0.02)
+    assert ph._rows.contiguous  # MuJoCo's layout: time, qpos, qvel, warm start, ctrl adjoin
+    rng = np.random.default_rng(0)
+    lo, hi = ph.model.jnt_range[:6].T
+    args = (rng.uniform(lo, hi, (5, 6)), rng.normal(size=(5, 6)), rng.uniform(lo, hi, (5, 6)))
+    one = ph.step_numpy(*args)
+    ph._rows.contiguous = False
+    for x, y in zip(one, ph.step_numpy(*args)):
+        np.testing.assert_array_equal(x, y)
+
+
 @pytest.mark.mjx
 def test_backends_agree_on_a_trajectory():
     """Same MJCF, same random actions, 50 control steps: MuJoCo C (float64

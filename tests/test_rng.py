@@ -31,5 +31,5 @@ def test_batched_and_compiled_draws_match():
 
 
 def test_the_hash_is_unrolled_on_the_cpu():
-    hlo = jax.jit(lambda k: jax.random.uniform(rng.typed(k), (64,))).lower(jax.random.PRNGKey(0)).compile().as_text()
-    assert " while(" not in hlo
+    draw = jax.jit(lambda k: jax.random.uniform(rng.typed(k), (64,)))
+    assert " while(" not in draw.lower(jax.random.PRNGKey(0)).compile().as_text()

@@ -36,9 +36,8 @@ class MujocoBatchPhysics:
         self._batches: dict[int, mj_batch.Batch] = {}
         # per batch: the model fields given per-simulation values so far
         self._expanded: dict[int, set[str]] = {}
-        # where qpos, qvel, ctrl, time and the warm start sit in a batch's state rows
-        self._columns: dict[str, int] | None = None
         self._lock = threading.Lock()
+        self._rows = _RowLayout(model)
 
     def _batch(self, nsim: int) -> mj_batch.Batch:
         b = self._batches.get(nsim)
@@ -46,18 +45,15 @@ class MujocoBatchPhysics:
             b = mj_batch.Batch(self.model, nsim=nsim, nthread=self.nthread)
             self._batches[nsim] = b
             self._expanded[nsim] = set()
-            if self._columns is None:  # the same state-row layout in every batch
-                cols = {k: _column(b, k) for k in ("qpos", "qvel", "ctrl", "time", "qacc_warmstart")}
-                # qpos and qvel adjoin in MuJoCo's state layout: one copy each way
-                assert cols["qvel"] == cols["qpos"] + self.model.nq, cols
-                self._columns = cols
         return b
 
     def _step_host(self, names: tuple[str, ...], x: np.ndarray, *values: np.ndarray) -> np.ndarray:
-        """(..., nq+nv+nu) packed (qpos, qvel, ctrl) → (..., nq+nv) next (qpos, qvel).
+        """(..., row width) packed state rows (see `_RowLayout`) → (..., nq+nv) next (qpos, qvel).
 
-        One strided copy into the state rows and one out: at 1024 arms the
-        copies are a visible share of a control step's non-physics time.
+        Every pass over a batch's state rows after a step misses the cache on
+        each row (the worker threads wrote them): at 1024 arms one extra
+        strided write costs ~2 % of the step, so the rows go in as one copy
+        and (qpos, qvel) come out as one.
         """
         m = self.model
         lead = x.shape[:-1]
@@ -65,7 +61,7 @@ class MujocoBatchPhysics:
             base = getattr(m, k).shape
             lead = np.broadcast_shapes(lead, v.shape[: v.ndim - len(base)])
         nsim = int(np.prod(lead, dtype=np.int64))
-        nqv = m.nq + m.nv
+        rows = self._rows
         with self._lock:  # a Batch must not be driven from two threads at once
             b = self._batch(nsim)
             expanded = self._expanded[nsim]
@@ -75,18 +71,10 @@ class MujocoBatchPhysics:
                 base = getattr(m, k).shape
                 b.expand(k)[:] = np.broadcast_to(v, lead + base).reshape((nsim,) + base)
                 expanded.add(k)
-            x = np.broadcast_to(x, lead + x.shape[-1:]).reshape(nsim, -1)
-            q0, c0 = self._columns["qpos"], self._columns["ctrl"]
-            st = b.state
-            st[:, q0 : q0 + nqv] = x[:, :nqv]
-            st[:, c0 : c0 + m.nu] = x[:, nqv:]
-            st[:, self._columns["time"]] = 0.0
-            # else the constraint solver would start from the previous call's answer
-            w0 = self._columns["qacc_warmstart"]
-            st[:, w0 : w0 + m.nv] = 0.0
+            rows.write(b.state, np.broadcast_to(x, lead + x.shape[-1:]).reshape(nsim, -1))
             b.step(nstep=self.n_substeps)
-            out = st[:, q0 : q0 + nqv].astype(np.float32)
-        return out.reshape(lead + (nqv,))
+            out = b.state[:, rows.qpos : rows.qpos + m.nq + m.nv].astype(np.float32)
+        return out.reshape(lead + (m.nq + m.nv,))
 
     def step_numpy(
         self,
@@ -101,7 +89,7 @@ class MujocoBatchPhysics:
         """
         fields = {k: np.asarray(v) for k, v in check_fields(model_fields).items()}
         names = tuple(sorted(fields))
-        out = self._step_host(names, _pack(np, qpos, qvel, ctrl), *(fields[k] for k in names))
+        out = self._step_host(names, self._rows.pack(np, qpos, qvel, ctrl), *(fields[k] for k in names))
         return out[..., : self.model.nq], out[..., self.model.nq :]
 
     def step(
@@ -113,7 +101,7 @@ class MujocoBatchPhysics:
     ) -> tuple[jax.Array, jax.Array]:
         fields = check_fields(model_fields)
         names = tuple(sorted(fields))
-        args = (_pack(jnp, qpos, qvel, ctrl), *(fields[k] for k in names))
+        args = (self._rows.pack(jnp, qpos, qvel, ctrl), *(fields[k] for k in names))
         if _host_step_p is None:  # this JAX lacks the lowering hook: the public API
             out_type = jax.ShapeDtypeStruct(args[0].shape[:-1] + (self.model.nq + self.model.nv,), jnp.float32)
             # expand_dims: nested vmaps (seeds × envs) arrive as one host call
@@ -126,13 +114,46 @@ class MujocoBatchPhysics:
         return out[..., : self.model.nq], out[..., self.model.nq :]
 
 
-def _pack(xp, qpos, qvel, ctrl):
-    """(qpos, qvel, ctrl) as one float32 array, leading axes broadcast."""
-    lead = np.broadcast_shapes(qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1])
-    return xp.concatenate(
-        [xp.broadcast_to(xp.asarray(a, dtype=xp.float32), lead + a.shape[-1:]) for a in (qpos, qvel, ctrl)],
-        axis=-1,
-    )
+class _RowLayout:
+    """The part of a batch's state rows that a step writes, and how to pack it.
+
+    A step sets time, qpos, qvel, the solver's warm start and ctrl (time and
+    warm start zero, so a call depends on its inputs alone). In MuJoCo's state
+    layout these five fields adjoin; then the packed array is that span of a
+    row, written with one copy. Otherwise each field is copied on its own.
+    """
+
+    def __init__(self, model: mujoco.MjModel):
+        probe = mj_batch.Batch(model, nsim=1, nthread=1)
+        sizes = {"time": 1, "qpos": model.nq, "qvel": model.nv, "qacc_warmstart": model.nv, "ctrl": model.nu}
+        cols = {k: _column(probe, k) for k in sizes}
+        self.fields = sorted(sizes, key=cols.get)
+        self.columns = [(cols[k], sizes[k]) for k in self.fields]
+        self.start = cols[self.fields[0]]
+        self.contiguous = all(c + n == c2 for (c, n), (c2, _) in zip(self.columns, self.columns[1:]))
+        self.qpos = cols["qpos"]
+        # qpos and qvel adjoin in every MuJoCo state layout: one copy out
+        assert cols["qvel"] == cols["qpos"] + model.nq, cols
+
+    def pack(self, xp, qpos, qvel, ctrl):
+        """(qpos, qvel, ctrl) as float32 state rows (leading axes broadcast)."""
+        lead = np.broadcast_shapes(qpos.shape[:-1], qvel.shape[:-1], ctrl.shape[:-1])
+        given = {"qpos": qpos, "qvel": qvel, "ctrl": ctrl}
+        parts = [
+            xp.broadcast_to(xp.asarray(given[k], dtype=xp.float32), lead + (n,))
+            if k in given else xp.zeros(lead + (n,), xp.float32)
+            for k, (_, n) in zip(self.fields, self.columns)
+        ]
+        return xp.concatenate(parts, axis=-1)
+
+    def write(self, state: np.ndarray, x: np.ndarray) -> None:
+        if self.contiguous:
+            state[:, self.start : self.start + x.shape[-1]] = x
+            return
+        offset = 0
+        for col, n in self.columns:
+            state[:, col : col + n] = x[:, offset : offset + n]
+            offset += n
 
 
 def _column(b: mj_batch.Batch, name: str) -> int:
