@@ -82,8 +82,10 @@ def _fold_in(key: jax.Array, data: jax.Array) -> jax.Array:
 def _random_bits(key: jax.Array, bit_width: int, shape: tuple[int, ...]) -> jax.Array:
     a, b = threefry2x32(key, *_counters(shape))
     if bit_width == 64:
-        return (a.astype(jnp.uint64) << np.uint64(32)) | b.astype(jnp.uint64)
-    return _materialized(a ^ b).astype(jnp.dtype(f"uint{bit_width}"))
+        bits = (a.astype(jnp.uint64) << np.uint64(32)) | b.astype(jnp.uint64)
+    else:
+        bits = (a ^ b).astype(jnp.dtype(f"uint{bit_width}"))
+    return _materialized(bits)
 
 
 UNROLLED_THREEFRY = jax.extend.random.define_prng_impl(

@@ -127,10 +127,9 @@ class _RowLayout:
         probe = mj_batch.Batch(model, nsim=1, nthread=1)
         sizes = {"time": 1, "qpos": model.nq, "qvel": model.nv, "qacc_warmstart": model.nv, "ctrl": model.nu}
         cols = {k: _column(probe, k) for k in sizes}
-        self.fields = sorted(sizes, key=cols.get)
-        self.columns = [(cols[k], sizes[k]) for k in self.fields]
-        self.start = cols[self.fields[0]]
-        self.contiguous = all(c + n == c2 for (c, n), (c2, _) in zip(self.columns, self.columns[1:]))
+        # (name, column, size) of each field, in state-row order
+        self.fields = sorted(((k, cols[k], n) for k, n in sizes.items()), key=lambda f: f[1])
+        self.contiguous = all(c + n == c2 for (_, c, n), (_, c2, _) in zip(self.fields, self.fields[1:]))
         self.qpos = cols["qpos"]
         # qpos and qvel adjoin in every MuJoCo state layout: one copy out
         assert cols["qvel"] == cols["qpos"] + model.nq, cols
@@ -142,16 +141,17 @@ class _RowLayout:
         parts = [
             xp.broadcast_to(xp.asarray(given[k], dtype=xp.float32), lead + (n,))
             if k in given else xp.zeros(lead + (n,), xp.float32)
-            for k, (_, n) in zip(self.fields, self.columns)
+            for k, _, n in self.fields
         ]
         return xp.concatenate(parts, axis=-1)
 
     def write(self, state: np.ndarray, x: np.ndarray) -> None:
         if self.contiguous:
-            state[:, self.start : self.start + x.shape[-1]] = x
+            start = self.fields[0][1]
+            state[:, start : start + x.shape[-1]] = x
             return
         offset = 0
-        for col, n in self.columns:
+        for _, col, n in self.fields:
             state[:, col : col + n] = x[:, offset : offset + n]
             offset += n
 
