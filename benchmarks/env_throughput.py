@@ -8,9 +8,14 @@ of `vector_step` (the path the trainer uses: `vmap(env.step)` with compacted
 auto-reset) under uniform random actions (drawn before timing, as the raw
 row's are): physics, kinematics, reward, resets. The raw row steps
 the same prepared model with `mujoco.batch.Batch` in a plain Python loop: the
-physical limit for the CPU path. The two are timed alternately, `--repeats`
-times each; figures are medians, and `ratio_to_raw` is the median of the
-per-pair ratios, so a load spike on the shared machine hits both sides.
+physical limit for the CPU path. For the `mujoco` backend it steps the very
+batch the environment's host call steps: two batches of the same model and
+size step at speeds up to ~4 % apart, fixed for each batch's life (measured
+on the 2-core CPU, identical states and controls), so a fresh batch would
+make the ratio partly a draw of memory placement. The two are timed
+alternately, `--repeats` times each; figures are medians, and `ratio_to_raw`
+is the median of the per-pair ratios, so a load spike on the shared machine
+hits both sides.
 """
 
 from __future__ import annotations
@@ -32,8 +37,11 @@ def raw_batch_runner(env, num_envs: int, steps: int):
     """A callable that steps the same prepared model `steps` times, MuJoCo C only."""
     from mujoco import batch as mj_batch
 
-    model = env.physics.model if env.physics.name == "mujoco" else env.model
-    b = mj_batch.Batch(model, nsim=num_envs, nthread=0)
+    if env.physics.name == "mujoco":
+        model, b = env.physics.model, env.physics.batch(num_envs)
+    else:
+        model = env.model
+        b = mj_batch.Batch(model, nsim=num_envs, nthread=0)
     ctrl = b.bind("ctrl")
     rng = np.random.default_rng(0)
     lo, hi = model.actuator_ctrlrange.T

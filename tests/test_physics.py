@@ -123,7 +123,8 @@ def test_host_call_matches_pure_callback(monkeypatch):
 def test_host_step_does_not_depend_on_earlier_calls():
     """The host call is a pure function of its inputs also while the
     constraint solver runs (joint limits active): the same input gives the
-    same output whatever was stepped in between."""
+    same output whatever was stepped in between, through the host call or
+    on the batch directly (as benchmarks/env_throughput.py's raw row does)."""
     model = load_model("scene_reach")
     ph = physics.make("mujoco", model, 0.02, constraints=True)
     lo, hi = (np.tile(x, (4, 1)).astype(np.float32) for x in ph.model.jnt_range[:6].T)
@@ -132,8 +133,13 @@ def test_host_step_does_not_depend_on_earlier_calls():
     first = ph.step_numpy(*into_upper)
     ph.step_numpy(lo + 1e-3, -fast, lo)
     again = ph.step_numpy(*into_upper)
-    for x, y in zip(first, again):
+    b = ph.batch(4)
+    b.bind("ctrl")[:] = lo
+    b.step(nstep=3)
+    after_direct = ph.step_numpy(*into_upper)
+    for x, y, z in zip(first, again, after_direct):
         np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(x, z)
 
 
 def test_state_rows_written_in_one_copy_or_field_by_field_agree():

@@ -39,7 +39,13 @@ class MujocoBatchPhysics:
         self._lock = threading.Lock()
         self._rows = _RowLayout(model)
 
-    def _batch(self, nsim: int) -> mj_batch.Batch:
+    def batch(self, nsim: int) -> mj_batch.Batch:
+        """The MuJoCo batch that steps `nsim` simulations at once (made on first use).
+
+        Its state is scratch: every host call writes the whole integration
+        state in, so stepping it directly (a raw-stepping baseline, say)
+        leaves no trace in the environments.
+        """
         b = self._batches.get(nsim)
         if b is None:
             b = mj_batch.Batch(self.model, nsim=nsim, nthread=self.nthread)
@@ -63,7 +69,7 @@ class MujocoBatchPhysics:
         nsim = int(np.prod(lead, dtype=np.int64))
         rows = self._rows
         with self._lock:  # a Batch must not be driven from two threads at once
-            b = self._batch(nsim)
+            b = self.batch(nsim)
             expanded = self._expanded[nsim]
             for k in expanded - set(names):
                 b.expand(k)[:] = getattr(m, k)
