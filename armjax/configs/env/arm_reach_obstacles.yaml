@@ -5,8 +5,9 @@
 # on the CPU, 2048 x 60M (the same 1831 PPO iterations) under MJX.
 # Measured (1000 held-out scenes, success / collisions; per-seed tables from
 # benchmarks/obstacles.py in benchmarks/results/REPORT.md): 2-core CPU,
-# seventeen runs 97.3-99.0% / 0.4-1.7% (mean 98.2% / 0.9%), whole command
-# 693-832 s for the last four (789-925 s before session 9); one H100, 2048 envs, nine runs 98.4-99.3% / 0.5-1.0%, whole
+# eighteen runs 97.1-99.0% / 0.4-1.7% (mean 98.1% / 0.9%), whole command
+# 693-832 s for four on an Intel VM, 1272 s on a slower AMD EPYC VM; one
+# H100, 2048 envs, nine runs 98.4-99.3% / 0.5-1.0%, whole
 # command 92-102 s (the last five). 1024 envs on the H100 (seeds 0-3):
 # 97.9-99.0% / 0.5-1.2%.
 # Without the fade: CPU 98.2% / 1.1%, 98.6% / 0.5%; H100 / H200 97.4% /
