@@ -44,6 +44,11 @@ def _metrics(run_dir):
 STEPS = f"total_env_steps={64 * 8 * 40}"
 
 
+# the tests that share it run on one xdist worker (`--dist loadgroup`), else
+# each worker trains its own copy
+SHARES_REFERENCE = pytest.mark.xdist_group("reference_run")
+
+
 @pytest.fixture(scope="module")
 def reference_run(tmp_path_factory):
     """One uninterrupted run, shared by the tests below: (runs_dir, stdout)."""
@@ -52,6 +57,7 @@ def reference_run(tmp_path_factory):
 
 
 @pytest.mark.slow
+@SHARES_REFERENCE
 def test_run_directory_and_bitwise_resume_after_sigkill(reference_run):
     tmp_path, stdout = reference_run
     assert "deterministic" in stdout and "compile" in stdout
@@ -129,6 +135,7 @@ def test_bad_cli_input_fails_with_one_clear_message(tmp_path, args, message):
 
 
 @pytest.mark.slow
+@SHARES_REFERENCE
 def test_evaluate_cli_and_video(reference_run, tmp_path):
     runs, _ = reference_run
     video = tmp_path / "full.mp4"
@@ -143,6 +150,7 @@ def test_evaluate_cli_and_video(reference_run, tmp_path):
 
 
 @pytest.mark.slow
+@SHARES_REFERENCE
 def test_evaluate_plays_both_modes_as_their_own_rollouts_would(reference_run):
     from armjax.evaluate import evaluate, make_actor, rollout_episodes, summarize
     from armjax.run import load_run
