@@ -33,7 +33,7 @@ HELDOUT_SEED = 7_000_001
 
 def scene_set(env: Env, n: int, seed: int = HELDOUT_SEED) -> State:
     """The first states of `n` held-out episodes (the env config's own task)."""
-    return jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), n))
+    return env.reset_batch(jax.random.split(jax.random.PRNGKey(seed), n))
 
 
 def play(

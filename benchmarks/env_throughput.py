@@ -73,7 +73,7 @@ def env_runner(env, num_envs: int, steps: int):
     actions = jax.random.uniform(
         jax.random.PRNGKey(1), (steps, num_envs, env.action_size), minval=-1.0, maxval=1.0
     )
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+    state = env.reset_batch(jax.random.split(jax.random.PRNGKey(0), num_envs))
     t0 = time.perf_counter()
     compiled = jax.jit(rollout).lower(state, actions).compile()
     compile_s = time.perf_counter() - t0

@@ -55,7 +55,7 @@ def test_vector_env_matches_armjax_env():
     assert isinstance(vec, ag.ArmReachVectorEnv)
     assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     env = envs.make("arm_reach", physics="mujoco", episode_length=3)
-    ref = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(7), N))
+    ref = env.reset_batch(jax.random.split(jax.random.PRNGKey(7), N))
     ref_step = jax.jit(jax.vmap(env.step))
 
     obs, _ = vec.reset(seed=7)

@@ -11,7 +11,7 @@ from armjax.envs.base import vector_step
 
 
 def _batch_reset(env, n, seed=0):
-    return jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), n))
+    return env.reset_batch(jax.random.split(jax.random.PRNGKey(seed), n))
 
 
 def test_reset_and_step_shapes_and_dtypes(reach_env, obstacle_env):
@@ -38,6 +38,17 @@ def test_target_fine_scale_adds_the_centimetre_scale_target_vector():
     np.testing.assert_allclose(out.obs[28:], np.tanh(np.asarray(to_target) / 0.05), atol=1e-6)
     with pytest.raises(ValueError, match="target_fine_scale"):
         envs.make("arm_reach", physics="mujoco", target_fine_scale=-1.0)
+
+
+def test_reset_batch_is_vmapped_reset_compiled_once(reach_env):
+    keys = jax.random.split(jax.random.PRNGKey(4), 3)
+    ref = jax.jit(jax.vmap(reach_env.reset))(keys)
+    for _ in range(2):
+        got = reach_env.reset_batch(keys)
+        for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):
+            np.testing.assert_array_equal(a, b)
+    reach_env.reset_batch(jax.random.split(jax.random.PRNGKey(5), 3))
+    assert reach_env._reset_batch._cache_size() == 1
 
 
 def test_same_key_same_trajectory(obstacle_env):

@@ -14,10 +14,7 @@ DR = dict(mass_scale=(0.8, 1.2), damping_scale=(0.5, 2.0), armature_scale=(0.5, 
 
 
 def _reset(env, n, seed=0, task=None):
-    keys = jax.random.split(jax.random.PRNGKey(seed), n)
-    if task is None:
-        return jax.jit(jax.vmap(env.reset))(keys)
-    return jax.jit(jax.vmap(env.reset))(keys, task)
+    return env.reset_batch(jax.random.split(jax.random.PRNGKey(seed), n), task)
 
 
 # ------------------------------------------------------------------ curriculum

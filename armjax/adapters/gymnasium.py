@@ -113,7 +113,7 @@ class ArmReachVectorEnv(VectorEnv):
         env = self.env
         # as the trainer does: fresh episodes drawn only for the envs that ended
         self.max_resets = max(1, num_envs // 16) if max_resets is None else max_resets
-        self._reset = jax.jit(jax.vmap(env.reset))
+        self._reset = env.reset_batch
         self._step = jax.jit(lambda s, a: vector_step(env, s, a, self.max_resets))
         self._state: State | None = None
 

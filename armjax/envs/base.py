@@ -10,6 +10,7 @@ ended, so PPO can bootstrap from it on truncation.
 from __future__ import annotations
 
 import abc
+import functools
 from typing import Any, Callable
 
 import jax
@@ -64,6 +65,17 @@ class Env(abc.ABC):
     @abc.abstractmethod
     def step_episode(self, state: State, action: jax.Array) -> State:
         """One control step of the running episode, without resetting."""
+
+    def reset_batch(self, keys: jax.Array, task: dict[str, jax.Array] | None = None) -> State:
+        """`jax.vmap(reset)` over a (N, 2) batch of keys, jitted once per env:
+        scene sets, evaluations and tests that start batches of episodes
+        reuse one compile per batch size instead of tracing a new function
+        each call."""
+        return self._reset_batch(keys, task)
+
+    @functools.cached_property
+    def _reset_batch(self) -> Callable[..., State]:
+        return jax.jit(jax.vmap(self.reset))
 
     def step(self, state: State, action: jax.Array) -> State:
         """One control step; an episode that ends is replaced by a fresh one."""
