@@ -43,12 +43,12 @@ def test_target_fine_scale_adds_the_centimetre_scale_target_vector():
 def test_reset_batch_is_vmapped_reset_compiled_once(reach_env):
     keys = jax.random.split(jax.random.PRNGKey(4), 3)
     ref = jax.jit(jax.vmap(reach_env.reset))(keys)
-    for _ in range(2):
-        got = reach_env.reset_batch(keys)
-        for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):
-            np.testing.assert_array_equal(a, b)
+    got = reach_env.reset_batch(keys)
+    compiled = reach_env._reset_batch._cache_size()  # other tests share the env
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(ref)):
+        np.testing.assert_array_equal(a, b)
     reach_env.reset_batch(jax.random.split(jax.random.PRNGKey(5), 3))
-    assert reach_env._reset_batch._cache_size() == 1
+    assert reach_env._reset_batch._cache_size() == compiled
 
 
 def test_same_key_same_trajectory(obstacle_env):
