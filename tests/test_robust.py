@@ -272,7 +272,7 @@ def test_robust_preset_builds_and_steps():
     c = env.config
     assert c.mass_scale is not None and c.action_delay[1] > 0 and c.action_noise > 0
     s = _reset(env, 8)
-    out = jax.jit(lambda s, a: vector_step(env, s, a, 2))(s, jnp.zeros((8, 6)))
+    out = jax.jit(lambda s, a: vector_step(env, s, a, 1))(s, jnp.zeros((8, 6)))
     assert out.obs.shape == (8, env.observation_size) and np.isfinite(np.asarray(out.obs)).all()
 
 
