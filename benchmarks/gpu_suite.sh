@@ -1,17 +1,32 @@
 #!/usr/bin/env bash
-# The GPU figures of the foundation, PPO and benchmark issues, on one GPU:
-#   bash benchmarks/gpu_suite.sh
-# env throughput (MJX) at 4096/16384/65536 envs; end-to-end training
-# throughput at 16384/65536 against a bare MJX rollout of the same env;
-# time-to-98% on arm_reach, cold and with a warm compilation cache (fresh
-# processes); armjax vs Brax PPO, both on MJX, at 4096 and 16384 envs.
+# The GPU figures of the issues, on one GPU, by section (default: all, in order):
+#   bash benchmarks/gpu_suite.sh                 # everything
+#   bash benchmarks/gpu_suite.sh env obstacles   # the shortest pair (~6 min)
+#   env:        env throughput (MJX) at 4096/16384/65536 envs, with compile time
+#   train:      end-to-end training throughput at 16384/65536 against a bare
+#               MJX rollout of the same env
+#   solve:      time-to-98% on arm_reach, cold and with a warm compilation
+#               cache (fresh processes)
+#   obstacles:  `python train.py env=arm_reach_obstacles` timed whole, then
+#               1000 held-out scenes, seeds $OBSTACLE_SEEDS (default "0 1")
+#   brax:       armjax vs Brax PPO, both on MJX, at 4096 and 16384 envs
 set -euo pipefail
 export PYTHONUNBUFFERED=1
 # the parent of --cold-warm must not take the GPU's memory from its children
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
-python benchmarks/env_throughput.py --backends mjx --envs 4096 16384 65536 --repeats 3
-python benchmarks/train_throughput.py --backends mjx --envs 16384 65536 --repeats 3 --no-raw
-python benchmarks/time_to_solve.py --physics mjx --num-envs 16384 --minibatches 16 --seeds 0 1 2 --cold-warm
-tag=$(python -c 'from benchmarks.common import machine_tag; print(machine_tag())')
-python benchmarks/compare_brax.py --envs 16384 --armjax-budget 60 --brax-budget 150 --tag "$tag-16384"
-python benchmarks/compare_brax.py --envs 4096 --armjax-budget 60 --brax-budget 100 --tag "$tag-4096"
+sections=("$@")
+[ ${#sections[@]} -eq 0 ] && sections=(env train solve obstacles brax)
+for section in "${sections[@]}"; do
+  case "$section" in
+    env) python benchmarks/env_throughput.py --backends mjx --envs 4096 16384 65536 --repeats 3 ;;
+    train) python benchmarks/train_throughput.py --backends mjx --envs 16384 65536 --repeats 3 --no-raw ;;
+    solve) python benchmarks/time_to_solve.py --physics mjx --num-envs 16384 --minibatches 16 --seeds 0 1 2 --cold-warm ;;
+    # shellcheck disable=SC2086  # a list of seeds
+    obstacles) python benchmarks/obstacles.py --seeds ${OBSTACLE_SEEDS:-0 1} --timeout 300 ;;
+    brax)
+      tag=$(python -c 'from benchmarks.common import machine_tag; print(machine_tag())')
+      python benchmarks/compare_brax.py --envs 16384 --armjax-budget 60 --brax-budget 150 --tag "$tag-16384"
+      python benchmarks/compare_brax.py --envs 4096 --armjax-budget 60 --brax-budget 100 --tag "$tag-4096" ;;
+    *) echo "gpu_suite.sh: unknown section '$section' (choose from: env train solve obstacles brax)" >&2; exit 2 ;;
+  esac
+done
