@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The GPU figures of the issues, on one GPU, by section (default: all, in order):
 #   bash benchmarks/gpu_suite.sh                 # everything
-#   bash benchmarks/gpu_suite.sh env obstacles   # the shortest pair (~6 min)
+#   bash benchmarks/gpu_suite.sh env obstacles   # only those two sections
 #   env:        env throughput (MJX) at 4096/16384/65536 envs, with compile time
 #   train:      end-to-end training throughput at 16384/65536 against a bare
 #               MJX rollout of the same env
