@@ -34,9 +34,15 @@ def save(mngr: ocp.CheckpointManager, step: int, state: Any, wait: bool = True) 
 
     The state is copied to host memory first: on the CPU `device_get` may
     return views of buffers that the next (donating) training call reuses.
+    With several processes, each first gathers the shards the others hold,
+    so every checkpoint is the one-device layout whatever the run's devices.
     A background write is complete once `mngr.wait_until_finished()` returns
     (the next `save` waits for it too).
     """
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        state = multihost_utils.process_allgather(state, tiled=True)
     tree = serialization.to_state_dict(jax.tree.map(np.array, jax.device_get(state)))
     mngr.save(step, args=ocp.args.StandardSave(tree))
     if wait:

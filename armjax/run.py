@@ -25,7 +25,7 @@ import jax
 import numpy as np
 import yaml
 
-from armjax import checkpoint, curriculum, envs, resolvers, spaces  # noqa: F401 (resolvers: registers them)
+from armjax import checkpoint, curriculum, envs, parallel, resolvers, spaces  # noqa: F401 (resolvers: registers them)
 from armjax.envs.base import Env
 from armjax.evaluate import evaluate, evaluation
 from armjax.ppo import PPOConfig, Trainer, TrainState, make_train
@@ -89,8 +89,12 @@ def ppo_config(cfg: dict) -> PPOConfig:
     return PPOConfig(**opts)
 
 
-def build(cfg: Any) -> tuple[Env, ActionSpace, Trainer]:
-    """Environment, action space and compiled-core trainer described by `cfg`."""
+def build(cfg: Any, devices: int | str | None = None) -> tuple[Env, ActionSpace, Trainer]:
+    """Environment, action space and compiled-core trainer described by `cfg`.
+
+    `devices` (default: the config's) picks the devices the trainer runs
+    data-parallel on; the state's layout is the same for every count.
+    """
     cfg = _plain(cfg)
     env_opts = dict(cfg["env"])
     name = env_opts.pop("name")
@@ -99,7 +103,10 @@ def build(cfg: Any) -> tuple[Env, ActionSpace, Trainer]:
     space_cfg = cfg.get("action_space", {"name": "continuous"})
     space = spaces.make(space_cfg["name"], env, **(space_cfg.get("options") or {}))
     cur = curriculum.make_config(cfg.get("curriculum"))
-    return env, space, make_train(env, space, ppo_config(cfg), curriculum=cur)
+    chosen = parallel.select_devices(cfg.get("devices", 1) if devices is None else devices)
+    if len(chosen) == 1:
+        return env, space, make_train(env, space, ppo_config(cfg), curriculum=cur)
+    return env, space, parallel.make_parallel_train(env, space, ppo_config(cfg), chosen, curriculum=cur)
 
 
 def enable_compile_cache(path: str | None) -> None:
@@ -171,7 +178,12 @@ def _progress(total: int, initial: int, enabled: bool):
 def train(cfg: Any) -> dict:
     """Runs (or resumes) a training run; returns its summary."""
     t_start = time.perf_counter()
+    # first: resolving the rest of the config already starts JAX's backend
+    parallel.initialize_distributed(_plain(cfg.get("distributed") or {}))
     cfg = _plain(cfg)
+    # with several processes (hosts) every one runs this function; the
+    # first alone writes files other than checkpoints (Orbax coordinates those)
+    primary = jax.process_index() == 0
     resume_dir = Path(cfg["resume"]) if cfg.get("resume") else None
     if resume_dir is not None:
         if not (resume_dir / "config.yaml").exists():
@@ -180,13 +192,17 @@ def train(cfg: Any) -> dict:
         cfg = yaml.safe_load((resume_dir / "config.yaml").read_text())
         run_dir = resume_dir
     else:
+        if jax.process_count() > 1 and not cfg.get("run_name"):
+            raise ValueError("run_name=null with several processes: name the run, so that every process "
+                             "writes to the same run directory")
         name = cfg.get("run_name") or f"{cfg['env']['name']}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
         run_dir = Path(cfg["runs_dir"]) / name
         if (run_dir / "checkpoints").exists():
             raise FileExistsError(f"{run_dir} already holds a run; use resume={run_dir} or another run_name")
-        run_dir.mkdir(parents=True, exist_ok=True)
         cfg["run_name"] = name
-        (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+        if primary:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
 
     enable_compile_cache(cfg.get("compile_cache"))
     env, space, trainer = build(cfg)
@@ -207,9 +223,11 @@ def train(cfg: Any) -> dict:
     pool = ThreadPoolExecutor(1)
     init = pool.submit(lambda: jax.block_until_ready(traced_init.lower().compile()(key)))
     program = None
+    # the evaluation runs on one device, from host copies of the (replicated) policy
+    policy_shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
     if episodes > 0:
         evaluate_program = jax.jit(evaluation(env, space, trainer, episodes))
-        program = pool.submit(lambda: evaluate_program.lower(shapes.params, shapes.obs_stats, eval_key).compile())
+        program = pool.submit(lambda: evaluate_program.lower(*policy_shapes, eval_key).compile())
     t0 = time.perf_counter()
     iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0).lower(shapes, chunk).compile()
     compile_s = time.perf_counter() - t0
@@ -217,15 +235,16 @@ def train(cfg: Any) -> dict:
     mngr = checkpoint.manager(run_dir / "checkpoints")
     resumed_at = None
     if resume_dir is not None and mngr.latest_step() is not None:
-        state = checkpoint.restore(mngr, state)
+        state = parallel.place_like(checkpoint.restore(mngr, state), state)
         resumed_at = int(state.iteration)
     elif cfg.get("init_from"):
-        state = warm_start(state, Path(cfg["init_from"]))
+        state = parallel.place_like(warm_start(state, Path(cfg["init_from"])), state)
     setup_s = time.perf_counter() - t_start
 
-    log = MetricsLog(run_dir, resumed_at)
+    log = MetricsLog(run_dir, resumed_at) if primary else None
     start_iter = int(state.iteration)
-    bar = _progress(total_iters * pc.steps_per_iteration, start_iter * pc.steps_per_iteration, cfg.get("progress", True))
+    bar = _progress(total_iters * pc.steps_per_iteration, start_iter * pc.steps_per_iteration,
+                    primary and cfg.get("progress", True))
     checkpoint_s = 0.0
     last: dict = {}
     it = start_iter
@@ -238,7 +257,8 @@ def train(cfg: Any) -> dict:
         nonlocal pending, last, t_flush
         rows = _rows(*pending, since=t_loop + checkpoint_s)
         pending = None
-        log.write(rows)
+        if log is not None:
+            log.write(rows)
         last = rows[-1]
         if bar is not None:
             t = time.perf_counter()
@@ -265,7 +285,8 @@ def train(cfg: Any) -> dict:
     finally:
         if bar is not None:
             bar.close()
-        log.close()
+        if log is not None:
+            log.close()
         t = time.perf_counter()
         mngr.wait_until_finished()
         checkpoint_s += time.perf_counter() - t
@@ -273,14 +294,16 @@ def train(cfg: Any) -> dict:
 
     t = time.perf_counter()
     result = None
+    policy = jax.device_get((state.params, state.obs_stats))
     if program is not None:
-        result = evaluate(env, space, trainer, state.params, state.obs_stats, eval_key, episodes, program.result())
-        (run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+        result = evaluate(env, space, trainer, *policy, eval_key, episodes, program.result())
+        if primary:
+            (run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     eval_s = time.perf_counter() - t
-    if cfg.get("video"):
+    if cfg.get("video") and primary:
         from armjax.render import render_policy_video
 
-        run = Run(cfg, env, space, trainer, state, state.params, state.obs_stats, run_dir)
+        run = Run(cfg, env, space, trainer, state, *policy, run_dir)
         render_policy_video(run, run_dir / "video.mp4")
 
     summary = {
@@ -289,6 +312,7 @@ def train(cfg: Any) -> dict:
         "physics": env.physics.name,
         "action_space": space.name,
         "num_envs": pc.num_envs,
+        "devices": len(parallel.state_devices(state)),
         "iterations": it,
         "env_steps": int(state.env_steps),
         # setup: config, model, env, network init and the compiles (wall);
@@ -304,7 +328,8 @@ def train(cfg: Any) -> dict:
         "final_training_success": last.get("success_rate"),
         "eval": result,
     }
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if primary:
+        (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -382,7 +407,7 @@ def load_run(run_dir: Path) -> Run:
     if not (run_dir / "config.yaml").exists():
         raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml)")
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    env, space, trainer = build(cfg)
+    env, space, trainer = build(cfg, devices=1)  # any device count's checkpoints fit one
     template = jax.jit(trainer.init)(jax.random.PRNGKey(int(cfg["seed"])))
     state = checkpoint.restore(checkpoint.manager(run_dir / "checkpoints"), template)
     return Run(cfg, env, space, trainer, state, state.params, state.obs_stats, run_dir)

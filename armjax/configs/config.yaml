@@ -27,6 +27,17 @@ video: false            # write runs/<name>/video.mp4 at the end
 # JAX persistent compilation cache (null: off); $ARMJAX_COMPILE_CACHE moves it
 compile_cache: '${oc.env:ARMJAX_COMPILE_CACHE,"~/.cache/armjax/jax"}'
 progress: true
+# data-parallel over devices: 'all' (every device of every process) or a
+# count; ppo.num_envs is the whole run's, split evenly over the devices
+devices: all
+# JAX's multi-host runtime: one `python train.py ... distributed.enabled=true`
+# per host, run_name set, runs_dir on storage every host shares. Unset
+# fields come from the cluster's environment (SLURM, Open MPI, ...)
+distributed:
+  enabled: false
+  coordinator_address: null   # host:port of process 0
+  num_processes: null
+  process_id: null
 
 hydra:
   run:

@@ -182,7 +182,9 @@ def _abstract_eval(x, *fields, physics: MujocoBatchPhysics, names: tuple[str, ..
     for aval, k in zip(fields, names):
         base = getattr(m, k).shape
         lead = np.broadcast_shapes(lead, aval.shape[: aval.ndim - len(base)])
-    return (ShapedArray(lead + (m.nq + m.nv,), jnp.float32),)
+    # `update` keeps the operand's other type facets: under shard_map, the
+    # mesh axes it varies over (the fields vary with the same environments)
+    return (x.update(shape=lead + (m.nq + m.nv,), dtype=jnp.dtype(jnp.float32), weak_type=False),)
 
 
 def _lowering(ctx, *operands, physics: MujocoBatchPhysics, names: tuple[str, ...]):
@@ -199,7 +201,6 @@ def _batch(args, dims, *, physics: MujocoBatchPhysics, names: tuple[str, ...]):
 
 
 try:
-    from jax.core import ShapedArray
     from jax.extend.core import Primitive
     from jax.interpreters import batching, mlir
     from jax.interpreters.mlir import emit_python_callback as _emit_python_callback

@@ -118,22 +118,28 @@ class Trainer(NamedTuple):
     policy: Callable[..., jax.Array]
 
 
-def episode_summary(metrics: dict) -> dict:
-    """Per-iteration figures from a rollout's per-step env metrics (T, N)."""
-    ends = metrics["episode_end"].sum()
-    n = jnp.maximum(ends, 1.0)
-    out = {
-        "episodes": ends,
-        "success_rate": metrics["success"].sum() / n,
-        "collision_rate": metrics["collision"].sum() / n,
-        "episode_return": metrics["episode_return"].sum() / n,
-        "episode_length": metrics["episode_length"].sum() / n,
-        "distance": metrics["distance"].mean(),
-        "nan_actions": metrics["nan_actions"].sum(),
-        "physics_resets": metrics["physics_resets"].sum(),
+def episode_summary(metrics: dict, axis_name: str | None = None) -> dict:
+    """Per-iteration figures from a rollout's per-step env metrics (T, N).
+
+    With `axis_name`, pooled over the replicas of that axis: sums add up,
+    per-episode rates are taken over all replicas' episodes, means averaged.
+    """
+    sums = {k: metrics[k].sum() for k in ("episode_end", "success", "collision", "episode_return",
+                                          "episode_length", "nan_actions", "physics_resets")}
+    means = {k: v.mean() for k, v in metrics.items() if k == "distance" or k.startswith("reward/")}
+    if axis_name is not None:
+        sums, means = jax.lax.psum(sums, axis_name), jax.lax.pmean(means, axis_name)
+    n = jnp.maximum(sums["episode_end"], 1.0)
+    return {
+        "episodes": sums["episode_end"],
+        "success_rate": sums["success"] / n,
+        "collision_rate": sums["collision"] / n,
+        "episode_return": sums["episode_return"] / n,
+        "episode_length": sums["episode_length"] / n,
+        "nan_actions": sums["nan_actions"],
+        "physics_resets": sums["physics_resets"],
+        **means,
     }
-    out.update({k: v.mean() for k, v in metrics.items() if k.startswith("reward/")})
-    return out
 
 
 def values_where(
@@ -148,16 +154,19 @@ def values_where(
     """
     n = mask.shape[0]
 
+    def zeros(_) -> jax.Array:  # like `mask`, so it varies where mask does (shard_map)
+        return jnp.zeros_like(mask, jnp.float32)
+
     def some(idx: jax.Array, _) -> jax.Array:
         v = value_fn(obs[jnp.minimum(idx, n - 1)])
-        return jnp.zeros(n).at[idx].set(v, mode="drop")
+        return zeros(None).at[idx].set(v, mode="drop")
 
     def every(_) -> jax.Array:
         return jnp.where(mask, value_fn(obs), 0.0)
 
     if max_rows >= n:
         return every(None)
-    return switch_on_count(mask, [max_rows], lambda _: jnp.zeros(n), some, every, None)
+    return switch_on_count(mask, [max_rows], zeros, some, every, None)
 
 
 def make_train(
@@ -169,8 +178,11 @@ def make_train(
 ) -> Trainer:
     """Builds the compiled PPO pieces for `env` with actions from `space`.
 
-    With `axis_name`, gradients and statistics are averaged across that mapped
-    axis (one replica per device), so the same code runs data-parallel.
+    With `axis_name`, the pieces run as one replica per device of that mapped
+    axis (`armjax.parallel`): each replica steps its own `config.num_envs`
+    environments with its own random draws; gradients, statistics, metrics
+    and the curriculum's success rate are pooled across the axis, so the
+    parameters stay identical on every replica.
     With an enabled `curriculum`, episodes are drawn with the task parameters
     of the current stage, which advances by rolling training success.
     """
@@ -196,10 +208,14 @@ def make_train(
     def normalize(stats: RunningStats, obs: jax.Array) -> jax.Array:
         return stats.normalize(obs) if c.normalize_observations else obs
 
+    def own(key: jax.Array) -> jax.Array:
+        """`key` made distinct per replica (unchanged without an axis)."""
+        return key if axis_name is None else jax.random.fold_in(key, jax.lax.axis_index(axis_name))
+
     def init(key: jax.Array) -> TrainState:
         k_net, k_env, k_run = jax.random.split(key, 3)
         params = network.init(k_net, jnp.zeros((1, env.observation_size)))
-        env_keys = jax.random.split(k_env, c.num_envs)
+        env_keys = jax.random.split(own(k_env), c.num_envs)
         if cur is None:
             env_state = v_reset(env_keys)
         else:
@@ -281,7 +297,7 @@ def make_train(
             # episodes that start from here on are drawn at the current stage
             task = curriculum_lib.task_at(stages, ts.curriculum.stage, c.num_envs)
             ts = ts.replace(env_state=ts.env_state.replace(info={**ts.env_state.info, "task": task}))
-        env_state, running_return, traj, returns_seen, raw_obs = rollout(ts, k_roll)
+        env_state, running_return, traj, returns_seen, raw_obs = rollout(ts, own(k_roll))
 
         reward_scale = 1.0
         return_stats = ts.return_stats
@@ -323,25 +339,20 @@ def make_train(
             return jax.lax.scan(minibatch, (params, opt_state), shuffled)
 
         (params, opt_state), terms = jax.lax.scan(
-            epoch, (ts.params, ts.opt_state), jax.random.split(k_perm, c.num_epochs)
+            epoch, (ts.params, ts.opt_state), jax.random.split(own(k_perm), c.num_epochs)
         )
 
         obs_stats = ts.obs_stats.update(raw_obs, axis_name) if c.normalize_observations else ts.obs_stats
         var_returns = jnp.var(returns)
         explained = 1.0 - jnp.var(returns - traj.value) / (var_returns + 1e-8)
-        metrics = episode_summary(traj.metrics)
+        metrics = episode_summary(traj.metrics, axis_name)
         cur_state = ts.curriculum
         if cur is not None:
-            success, episodes = metrics["success_rate"], metrics["episodes"]
-            if axis_name is not None:
-                # every replica advances together, on the pooled success rate
-                ends = jax.lax.psum(episodes, axis_name)
-                success = jax.lax.psum(success * episodes, axis_name) / jnp.maximum(ends, 1.0)
-                episodes = ends
             metrics.update(curriculum_lib.metrics(cur_state))  # the stage this rollout ran at
-            cur_state = curriculum_lib.update(cur, cur_state, success, episodes)
-        metrics.update({k: v.mean() for k, v in terms.items()})
-        metrics["explained_variance"] = explained
+            # pooled (episode_summary): every replica advances together
+            cur_state = curriculum_lib.update(cur, cur_state, metrics["success_rate"], metrics["episodes"])
+        fit = {**{k: v.mean() for k, v in terms.items()}, "explained_variance": explained}
+        metrics.update(fit if axis_name is None else jax.lax.pmean(fit, axis_name))
         metrics["learning_rate"] = (
             lr(ts.iteration * updates_per_iteration) if callable(lr) else jnp.asarray(lr)
         )

@@ -27,12 +27,13 @@ from typing import Any, Sequence
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from armjax.spaces import distributions as D
 from armjax.spaces.base import ActionSpace, Params
 
 _SMALL = nn.initializers.orthogonal(0.01)
-_HIDDEN = nn.initializers.orthogonal(jnp.sqrt(2.0))
+_HIDDEN = nn.initializers.orthogonal(np.sqrt(np.float32(2.0)))  # no device work at import
 
 # observation layout of arm_reach (see armjax/envs/reach.py::_observe)
 TASK_FEATURES = slice(12, 22)
