@@ -105,7 +105,11 @@ def make_parallel_train(
     specs = state_specs(jax.eval_shape(plain.init, jax.random.PRNGKey(0)))
 
     def shard(f, in_specs, out_specs):
-        return jax.shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=out_specs)
+        # check_vma=False: the env code (MJX's data included) mixes per-device
+        # arrays with constants in scan carries and switch branches, which the
+        # varying-axes type check rejects. Replicated outputs are replicated by
+        # construction: the replicas apply identical pooled updates.
+        return jax.shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
 
     def init(key: jax.Array) -> TrainState:
         return shard(local.init, P(), specs)(key)

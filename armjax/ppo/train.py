@@ -154,19 +154,16 @@ def values_where(
     """
     n = mask.shape[0]
 
-    def zeros(_) -> jax.Array:  # like `mask`, so it varies where mask does (shard_map)
-        return jnp.zeros_like(mask, jnp.float32)
-
     def some(idx: jax.Array, _) -> jax.Array:
         v = value_fn(obs[jnp.minimum(idx, n - 1)])
-        return zeros(None).at[idx].set(v, mode="drop")
+        return jnp.zeros(n).at[idx].set(v, mode="drop")
 
     def every(_) -> jax.Array:
         return jnp.where(mask, value_fn(obs), 0.0)
 
     if max_rows >= n:
         return every(None)
-    return switch_on_count(mask, [max_rows], zeros, some, every, None)
+    return switch_on_count(mask, [max_rows], lambda _: jnp.zeros(n), some, every, None)
 
 
 def make_train(
