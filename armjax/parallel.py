@@ -70,7 +70,8 @@ def select_devices(devices: int | str) -> list[jax.Device]:
 def per_device_config(config: PPOConfig, n: int) -> PPOConfig:
     """The config of one replica: the run's environments and steps split n ways."""
     if config.num_envs % n:
-        raise ValueError(f"ppo.num_envs={config.num_envs} does not split evenly over {n} devices")
+        raise ValueError(f"ppo.num_envs={config.num_envs} does not split evenly over {n} devices; "
+                         f"choose a multiple of {n}, or fewer devices (devices=)")
     local = dataclasses.replace(config, num_envs=config.num_envs // n)
     # the whole run's iteration count, so the schedules (learning rate) line up
     return dataclasses.replace(local, total_env_steps=config.num_iterations * local.steps_per_iteration)

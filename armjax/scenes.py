@@ -107,17 +107,22 @@ def _failures(out: dict[str, np.ndarray], scenes: State | None) -> dict[str, Any
 
 def evaluate_run(
     run: Any, episodes: int = 1000, seed: int = HELDOUT_SEED, deterministic: bool = True,
-    env: Env | None = None,
+    env: Env | None = None, safety: Any = None,
 ) -> dict[str, Any]:
     """A loaded run's policy (`armjax.run.load_run`) on a held-out scene set.
 
     `env`: evaluate in this env instead of the run's own (same observation
-    and action sizes), e.g. one with perturbed dynamics.
+    and action sizes), e.g. one with perturbed dynamics. `safety`: a
+    `armjax.deploy.SafetyConfig` that every command passes through.
     """
     from armjax.evaluate import make_actor
 
     env = run.env if env is None else env
     act = make_actor(run.trainer, run.space, env, run.params, run.obs_stats, deterministic)
+    if safety is not None:
+        from armjax.deploy import filtered_actor
+
+        act = filtered_actor(env, act, safety)
     scenes = scene_set(env, episodes, seed)
     out = jax.jit(lambda s, k: play(env, act, s, k))(scenes, jax.random.PRNGKey(seed + 1))
     return summarize(out, scenes)

@@ -162,3 +162,19 @@ def test_evaluate_plays_both_modes_as_their_own_rollouts_would(reference_run):
         act = make_actor(run.trainer, run.space, run.env, run.params, run.obs_stats, det)
         alone = summarize(jax.jit(lambda k: rollout_episodes(run.env, act, k, 12)[0])(key))
         assert both[mode] == pytest.approx(alone, rel=1e-5, abs=1e-6), mode
+
+
+@pytest.mark.slow
+@SHARES_REFERENCE
+def test_deploy_cli_exports_a_checked_onnx_policy_and_compares_the_filter(reference_run, tmp_path, capsys):
+    from armjax import deploy
+
+    run_dir = reference_run[0] / "full"
+    assert deploy.main(["export", str(run_dir), "-o", str(tmp_path / "p.onnx"), "--check-episodes", "16"]) == 0
+    assert "max |onnx - jax| over 16 held-out observations" in capsys.readouterr().out
+    table = tmp_path / "safety.json"
+    assert deploy.main(["safety", str(run_dir), "--episodes", "8", "--json", str(table)]) == 0
+    rows = json.loads(table.read_text())["rows"]
+    assert set(rows) == {"off", "min_clearance=0.01"} and rows["off"]["episodes"] == 8
+    assert deploy.main(["export", str(tmp_path / "nope")]) == 2
+    assert "not a run directory" in capsys.readouterr().err

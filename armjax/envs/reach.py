@@ -258,6 +258,21 @@ class ArmReach(Env):
         """The arm's smallest distance to any active obstacle (m); inf if none."""
         return jnp.min(self._slot_clearance(self.chain.capsules(qpos), obstacles))
 
+    def collision_margin(self, qpos: jax.Array, obstacles: dict | None) -> jax.Array:
+        """The distance (m) by which the arm at `qpos` clears everything a
+        collision counts (obstacles, and the table where it is checked); < 0 is a collision."""
+        caps = self.chain.capsules(qpos)
+        margin = jnp.asarray(jnp.inf, jnp.float32)
+        if self.config.table_collision:
+            margin = jnp.minimum(margin, self._table_clearance(caps))
+        if self.has_obstacles:
+            margin = jnp.minimum(margin, jnp.min(self._slot_clearance(caps, obstacles)))
+        return margin
+
+    def commanded(self, ctrl: jax.Array, action: jax.Array) -> jax.Array:
+        """The joint position targets after `action` (in [-1, 1]) is applied to targets `ctrl`."""
+        return jnp.clip(ctrl + action * self._step_size, self._lo, self._hi)
+
     # -------------------------------------------------------------- sampling
     def _sample_joint_targets(self, key: jax.Array, n: int, target_range: Any) -> jax.Array:
         c = self.config
@@ -480,7 +495,7 @@ class ArmReach(Env):
                 applied = jnp.clip(applied, -1.0, 1.0)
 
         p = state.physics
-        ctrl = jnp.clip(p.ctrl + applied * self._step_size, self._lo, self._hi)
+        ctrl = self.commanded(p.ctrl, applied)
         qpos, qvel = self.physics.step(p.qpos, p.qvel, ctrl, info.get("dynamics"))
         diverged = ~(jnp.isfinite(qpos).all() & jnp.isfinite(qvel).all())
         # a diverged arm is put back where it was; the episode ends below

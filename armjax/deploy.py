@@ -1,0 +1,244 @@
+"""Deployment: a trained policy as an ONNX graph, and a safety filter for its commands.
+
+    python -m armjax.deploy export runs/foo -o policy.onnx   # writes and verifies the graph
+    python -m armjax.deploy safety runs/foo --min-clearance 0 0.01   # held-out scenes, filter off / on
+
+The ONNX graph is the deterministic policy of a `continuous` or
+`continuous_tanh` run: raw observation (N, obs_size) → action (N, 6) in
+[−1, 1], the observation normalizer, actor trunk, mean head and the clip the
+environment applies all inside. An action is a joint-target increment in
+units of the joint's velocity limit × control period; those constants, the
+joint limits and the observation size travel in the model's metadata.
+
+The safety filter (`safety_filter`) is a pure function over one env state and
+its command, for the compiled loop or a robot-side check. It replaces a
+non-finite command by "hold", and shortens a command whose joint targets
+would bring the arm nearer than `min_clearance` to an obstacle or the table
+(the analytic capsule distances the environment uses) to the longest of a
+few fractions of it that does not: one that keeps the margin, or at least
+does not shrink it. Holding (fraction 0) always qualifies.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from armjax.envs.base import Env, State
+
+EXPORTABLE_SPACES = ("continuous", "continuous_tanh")
+ONNX_ACTIVATIONS = ("tanh", "relu", "elu", "silu")
+OPSET = 17
+
+
+# ------------------------------------------------------------------ ONNX export
+def _policy_layers(run: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
+    """The actor's dense layers (kernel, bias), trunk then mean head, and the trunk activation."""
+    if run.space.name not in EXPORTABLE_SPACES:
+        raise ValueError(f"action_space={run.space.name!r} cannot be exported to ONNX; "
+                         f"exportable: {', '.join(EXPORTABLE_SPACES)}")
+    act = run.config["ppo"].get("activation", "tanh")
+    if act not in ONNX_ACTIVATIONS:
+        raise ValueError(f"ppo.activation={act!r} cannot be exported to ONNX; exportable: {', '.join(ONNX_ACTIVATIONS)}")
+    p = jax.device_get(run.params)["params"]
+    trunk = p["actor"]
+    layers = [(np.asarray(trunk[f"Dense_{i}"]["kernel"]), np.asarray(trunk[f"Dense_{i}"]["bias"]))
+              for i in range(len(trunk))]
+    head = p["policy_head"]["Dense_0"]
+    layers.append((np.asarray(head["kernel"]), np.asarray(head["bias"])))
+    return layers, act
+
+
+def onnx_model(run: Any):
+    """The deterministic policy of a loaded run (`armjax.run.load_run`) as an `onnx.ModelProto`."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    layers, act = _policy_layers(run)
+    obs_size = run.env.observation_size
+    nodes, inits = [], []
+
+    def const(name: str, value: np.ndarray) -> str:
+        inits.append(numpy_helper.from_array(np.asarray(value, np.float32), name))
+        return name
+
+    x = "obs"
+    stats = jax.device_get(run.obs_stats)
+    if run.trainer.config.normalize_observations and float(stats.count) > 0:
+        std = np.sqrt(np.asarray(stats.m2) / max(float(stats.count), 1.0) + 1e-8)
+        nodes += [
+            helper.make_node("Sub", [x, const("obs_mean", stats.mean)], ["centered"]),
+            helper.make_node("Div", ["centered", const("obs_std", std)], ["scaled"]),
+            helper.make_node("Clip", ["scaled", const("lo10", np.float32(-10)), const("hi10", np.float32(10))],
+                             ["normalized"]),
+        ]
+        x = "normalized"
+    for i, (kernel, bias) in enumerate(layers):
+        last = i == len(layers) - 1
+        out = "mean" if last else f"h{i}"
+        nodes.append(helper.make_node("Gemm", [x, const(f"W{i}", kernel), const(f"b{i}", bias)],
+                                      [out if last else f"z{i}"]))
+        if not last:
+            z = f"z{i}"
+            if act == "tanh":
+                nodes.append(helper.make_node("Tanh", [z], [out]))
+            elif act == "relu":
+                nodes.append(helper.make_node("Relu", [z], [out]))
+            elif act == "elu":
+                nodes.append(helper.make_node("Elu", [z], [out], alpha=1.0))
+            else:  # silu
+                nodes += [helper.make_node("Sigmoid", [z], [f"s{i}"]), helper.make_node("Mul", [z, f"s{i}"], [out])]
+        x = out
+    if run.space.name == "continuous_tanh":
+        nodes.append(helper.make_node("Tanh", [x], ["squashed"]))
+        x = "squashed"
+    nodes.append(helper.make_node("Clip", [x, const("lo1", np.float32(-1)), const("hi1", np.float32(1))], ["action"]))
+
+    graph = helper.make_graph(
+        nodes, "armjax_policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", obs_size])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", run.env.action_size])],
+        initializer=inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="armjax")
+    env_cfg = run.env.config
+    meta = {
+        "env": run.config["env"]["name"],
+        "action_space": run.space.name,
+        "observation_size": str(obs_size),
+        "ctrl_dt": str(env_cfg.ctrl_dt),
+        # rad of joint-target change per unit of action
+        "action_scale": json.dumps([float(v) * env_cfg.ctrl_dt for v in env_cfg.velocity_limits]),
+        "joint_range": json.dumps(np.asarray(run.env.model.jnt_range).tolist()),
+    }
+    onnx.helper.set_model_props(model, meta)
+    onnx.checker.check_model(model)
+    return model
+
+
+def export_onnx(run: Any, path: Path | str) -> Path:
+    import onnx
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    onnx.save(onnx_model(run), str(path))
+    return path
+
+
+def onnx_gap(run: Any, path: Path | str, observations: np.ndarray) -> float:
+    """Largest |ONNX − JAX| action component over `observations` (onnxruntime on the CPU)."""
+    import onnxruntime as ort
+
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got = session.run(["action"], {"obs": np.asarray(observations, np.float32)})[0]
+    want = _jax_actions(run, observations)
+    return float(np.max(np.abs(got - want)))
+
+
+def _jax_actions(run: Any, observations: np.ndarray) -> np.ndarray:
+    raw = run.trainer.policy(run.params, run.obs_stats, jnp.asarray(observations))
+    return np.asarray(jnp.clip(raw, -1.0, 1.0))
+
+
+# --------------------------------------------------------------- safety filter
+@dataclasses.dataclass(frozen=True)
+class SafetyConfig:
+    min_clearance: float = 0.01  # m between the commanded arm and obstacles / table
+    # tried longest first; the last must be 0 (hold), which always qualifies
+    fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.0)
+
+    def __post_init__(self):
+        if not self.fractions or self.fractions[-1] != 0.0:
+            raise ValueError(f"fractions={self.fractions}: the last must be 0.0 (hold)")
+        if self.min_clearance < 0:
+            raise ValueError(f"min_clearance={self.min_clearance}: must be ≥ 0")
+
+
+def safety_filter(env: Env, config: SafetyConfig = SafetyConfig()) -> Callable[[State, jax.Array], tuple]:
+    """`(state, action) -> (safe action, flags)` for one env (vmap for a batch).
+
+    flags: `nonfinite` (the command was replaced by hold) and `fraction`
+    (the part of the command let through; < 1 where it was shortened).
+    """
+    fractions = jnp.asarray(config.fractions, jnp.float32)
+
+    def check(state: State, action: jax.Array) -> tuple[jax.Array, dict]:
+        finite = jnp.isfinite(action).all()
+        action = jnp.clip(jnp.where(finite, action, 0.0), -1.0, 1.0)
+        ctrl = state.physics.ctrl
+        obstacles = state.info.get("obstacles")
+        now = env.collision_margin(ctrl, obstacles)
+        margins = jax.vmap(lambda f: env.collision_margin(env.commanded(ctrl, f * action), obstacles))(fractions)
+        ok = (margins >= config.min_clearance) | (margins >= now)
+        fraction = fractions[jnp.argmax(ok)]
+        return fraction * action, {"nonfinite": ~finite, "fraction": fraction}
+
+    return check
+
+
+def filtered_actor(env: Env, act: Callable, config: SafetyConfig = SafetyConfig()) -> Callable:
+    """`act(states, key)` (`armjax.evaluate.make_actor`) with every command through the filter."""
+    check = jax.vmap(safety_filter(env, config))
+
+    def safe(states: State, key: jax.Array) -> jax.Array:
+        return check(states, act(states, key))[0]
+
+    return safe
+
+
+# ------------------------------------------------------------------------- CLI
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m armjax.deploy", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    e = sub.add_parser("export", help="write the policy as ONNX and check it against JAX")
+    e.add_argument("run_dir", type=Path)
+    e.add_argument("-o", "--output", type=Path, default=None, help="default: <run_dir>/policy.onnx")
+    e.add_argument("--check-episodes", type=int, default=64, help="held-out scenes whose observations check it")
+    s = sub.add_parser("safety", help="held-out scenes with the safety filter off and on")
+    s.add_argument("run_dir", type=Path)
+    s.add_argument("--episodes", type=int, default=1000)
+    s.add_argument("--min-clearance", type=float, nargs="+", default=[SafetyConfig.min_clearance],
+                   help="one filter per value (m)")
+    s.add_argument("--json", type=Path, default=None, help="also write the table here")
+    args = p.parse_args(argv)
+
+    from armjax import scenes
+    from armjax.run import load_run
+
+    try:
+        run = load_run(args.run_dir)
+        if args.command == "export":
+            path = export_onnx(run, args.output or args.run_dir / "policy.onnx")
+            obs = np.asarray(scenes.scene_set(run.env, args.check_episodes).obs)
+            gap = onnx_gap(run, path, obs)
+            print(f"wrote {path} ({path.stat().st_size:,} bytes); max |onnx - jax| over "
+                  f"{len(obs)} held-out observations: {gap:.2e}")
+            return 0 if gap < 1e-4 else 1
+        filters = {f"min_clearance={m}": SafetyConfig(min_clearance=m) for m in args.min_clearance}
+    except (FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    rows = {"off": scenes.evaluate_run(run, args.episodes)}
+    rows.update({k: scenes.evaluate_run(run, args.episodes, safety=cfg) for k, cfg in filters.items()})
+    print(f"{run.config['env']['name']} policy {args.run_dir}, {args.episodes} held-out scenes")
+    print(f"{'filter':20s} {'success':>8s} {'collision':>10s} {'timeouts':>9s} {'clearance p5 (m)':>17s}")
+    for k, r in rows.items():
+        p5 = r.get("min_clearance_percentiles_m", {}).get("5", float("nan"))
+        print(f"{k:20s} {r['success_rate']:8.1%} {r['collision_rate']:10.1%} {r['failures']['timeouts']:9d} {p5:17.4f}")
+    if args.json:
+        args.json.write_text(json.dumps({"run": str(args.run_dir), "episodes": args.episodes, "rows": rows},
+                                        indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
