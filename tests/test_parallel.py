@@ -23,10 +23,11 @@ TINY = [
     "ppo.num_minibatches=2",
     "ppo.num_epochs=2",
     "ppo.hidden=[32,32]",
+    "ppo.max_reset_fraction=1.0",  # one reset path: a quicker compile
     f"total_env_steps={64 * 8 * 8}",  # 8 iterations
     "chunk_iterations=2",
     "checkpoint_every=4",
-    "eval_episodes=16",
+    "eval_episodes=0",  # the final evaluation runs on one device whatever the run's count
     "compile_cache=null",
     "progress=false",
 ]
