@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import datetime
 import json
 import sys
 from pathlib import Path
@@ -235,8 +236,12 @@ def main(argv: list[str] | None = None) -> int:
         p5 = r.get("min_clearance_percentiles_m", {}).get("5", float("nan"))
         print(f"{k:20s} {r['success_rate']:8.1%} {r['collision_rate']:10.1%} {r['failures']['timeouts']:9d} {p5:17.4f}")
     if args.json:
-        args.json.write_text(json.dumps({"run": str(args.run_dir), "episodes": args.episodes, "rows": rows},
-                                        indent=2) + "\n")
+        table = [{"filter": k, "success_rate": r["success_rate"], "collision_rate": r["collision_rate"],
+                  "timeouts": r["failures"]["timeouts"],
+                  "min_clearance_p5_m": r.get("min_clearance_percentiles_m", {}).get("5")} for k, r in rows.items()]
+        doc = {"benchmark": "safety", "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+               "run": str(args.run_dir), "episodes": args.episodes, "rows": table, "scenes": rows}
+        args.json.write_text(json.dumps(doc, indent=2) + "\n")
     return 0
 
 

@@ -240,6 +240,21 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
                                      "min_clearance_median_m", "episodes", "training"]) + [""]
         if (results / f"{name}.png").exists():
             lines += [f"![{name}]({name}.png)", ""]
+    for prefix, title, intro, columns in (
+        ("planner", "Planner (RRT* + B-spline, held-out scenes)",
+         "Joint-space plans played in the env at half the velocity limits (`benchmarks/planner.py`).",
+         ["episodes", "plans_found", "success", "collision", "timeouts", "plan_s_median", "plan_s_p95",
+          "path_steps_median"]),
+        ("safety", "Safety filter (held-out scenes)",
+         "One obstacle policy with the deployment filter off and at several clearances "
+         "(`python -m armjax.deploy safety`).",
+         ["filter", "success_rate", "collision_rate", "timeouts", "min_clearance_p5_m"]),
+    ):
+        found = {k: v for k, v in docs.items() if k.startswith(prefix)}
+        if found:
+            lines += [f"## {title}", "", intro, ""]
+        for name, doc in found.items():
+            lines += [f"### {name}", "", machine_line(doc), ""] + table(doc["rows"], columns) + [""]
     if not docs:
         lines += ["No results files found.", ""]
     if skipped:

@@ -174,7 +174,7 @@ def test_deploy_cli_exports_a_checked_onnx_policy_and_compares_the_filter(refere
     assert "max |onnx - jax| over 16 held-out observations" in capsys.readouterr().out
     table = tmp_path / "safety.json"
     assert deploy.main(["safety", str(run_dir), "--episodes", "8", "--json", str(table)]) == 0
-    rows = json.loads(table.read_text())["rows"]
-    assert set(rows) == {"off", "min_clearance=0.01"} and rows["off"]["episodes"] == 8
+    doc = json.loads(table.read_text())
+    assert [r["filter"] for r in doc["rows"]] == ["off", "min_clearance=0.01"] and doc["scenes"]["off"]["episodes"] == 8
     assert deploy.main(["export", str(tmp_path / "nope")]) == 2
     assert "not a run directory" in capsys.readouterr().err
