@@ -46,7 +46,7 @@ def _policy_layers(run: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
     if run.space.name not in EXPORTABLE_SPACES:
         raise ValueError(f"action_space={run.space.name!r} cannot be exported to ONNX; "
                          f"exportable: {', '.join(EXPORTABLE_SPACES)}")
-    act = run.config["ppo"].get("activation", "tanh")
+    act = run.trainer.config.activation
     if act not in ONNX_ACTIVATIONS:
         raise ValueError(f"ppo.activation={act!r} cannot be exported to ONNX; exportable: {', '.join(ONNX_ACTIVATIONS)}")
     p = jax.device_get(run.params)["params"]

@@ -25,7 +25,7 @@ def _run(env, space_name="continuous", activation="tanh", hidden=(32, 16), seed=
     n = env.observation_size
     stats = RunningStats(count=jnp.asarray(500.0), mean=jnp.asarray(rng.normal(size=n), jnp.float32),
                          m2=jnp.asarray(500.0 * rng.uniform(0.01, 4.0, size=n), jnp.float32))
-    cfg = {"env": {"name": "arm_reach_obstacles"}, "ppo": {"activation": activation}}
+    cfg = {"env": {"name": "arm_reach_obstacles"}}
     return Run(cfg, env, space, trainer, None, params, stats, None)
 
 
