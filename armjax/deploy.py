@@ -146,7 +146,7 @@ def onnx_gap(run: Any, path: Path | str, observations: np.ndarray) -> float:
 
 def _jax_actions(run: Any, observations: np.ndarray) -> np.ndarray:
     raw = run.trainer.policy(run.params, run.obs_stats, jnp.asarray(observations))
-    return np.asarray(jnp.clip(raw, -1.0, 1.0))
+    return np.asarray(run.space.decode(raw, run.env, None))  # the continuous spaces' clip
 
 
 # --------------------------------------------------------------- safety filter
@@ -176,8 +176,8 @@ def safety_filter(env: Env, config: SafetyConfig = SafetyConfig()) -> Callable[[
         action = jnp.clip(jnp.where(finite, action, 0.0), -1.0, 1.0)
         ctrl = state.physics.ctrl
         obstacles = state.info.get("obstacles")
-        now = env.collision_margin(ctrl, obstacles)
         margins = jax.vmap(lambda f: env.collision_margin(env.commanded(ctrl, f * action), obstacles))(fractions)
+        now = margins[-1]  # the last fraction holds the current targets
         ok = (margins >= config.min_clearance) | (margins >= now)
         fraction = fractions[jnp.argmax(ok)]
         return fraction * action, {"nonfinite": ~finite, "fraction": fraction}
@@ -230,15 +230,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     rows = {"off": scenes.evaluate_run(run, args.episodes)}
     rows.update({k: scenes.evaluate_run(run, args.episodes, safety=cfg) for k, cfg in filters.items()})
+    table = [{"filter": k, "success_rate": r["success_rate"], "collision_rate": r["collision_rate"],
+              "timeouts": r["failures"]["timeouts"],
+              "min_clearance_p5_m": r.get("min_clearance_percentiles_m", {}).get("5")} for k, r in rows.items()]
     print(f"{run.config['env']['name']} policy {args.run_dir}, {args.episodes} held-out scenes")
     print(f"{'filter':20s} {'success':>8s} {'collision':>10s} {'timeouts':>9s} {'clearance p5 (m)':>17s}")
-    for k, r in rows.items():
-        p5 = r.get("min_clearance_percentiles_m", {}).get("5", float("nan"))
-        print(f"{k:20s} {r['success_rate']:8.1%} {r['collision_rate']:10.1%} {r['failures']['timeouts']:9d} {p5:17.4f}")
+    for t in table:
+        p5 = float("nan") if t["min_clearance_p5_m"] is None else t["min_clearance_p5_m"]
+        print(f"{t['filter']:20s} {t['success_rate']:8.1%} {t['collision_rate']:10.1%} {t['timeouts']:9d} {p5:17.4f}")
     if args.json:
-        table = [{"filter": k, "success_rate": r["success_rate"], "collision_rate": r["collision_rate"],
-                  "timeouts": r["failures"]["timeouts"],
-                  "min_clearance_p5_m": r.get("min_clearance_percentiles_m", {}).get("5")} for k, r in rows.items()]
         doc = {"benchmark": "safety", "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                "run": str(args.run_dir), "episodes": args.episodes, "rows": table, "scenes": rows}
         args.json.write_text(json.dumps(doc, indent=2) + "\n")

@@ -128,7 +128,8 @@ def rrt_star(checker: Checker, start: np.ndarray, goal: np.ndarray, lo: np.ndarr
     box_hi = np.minimum(hi, np.maximum(start, goal) + config.box_margin)
     nodes = np.zeros((config.max_iterations + 2, len(start)))
     nodes[0] = start
-    parent, cost = [-1], [0.0]
+    cost = np.zeros(len(nodes))
+    parent = [-1]
     children: list[list[int]] = [[]]
     best, best_cost, found_at = None, np.inf, None
 
@@ -166,13 +167,13 @@ def rrt_star(checker: Checker, start: np.ndarray, goal: np.ndarray, lo: np.ndarr
         ok = checker.edges(nodes[near], np.repeat(new[None], len(near), 0))
         if not ok.any():
             continue
-        through = np.asarray(cost)[near] + dn[near]
+        through = cost[near] + dn[near]
         through[~ok] = np.inf
         p = int(near[np.argmin(through)])
         k = n
         nodes[k] = new
         parent.append(p)
-        cost.append(float(through.min()))
+        cost[k] = through.min()
         children.append([])
         children[p].append(k)
         for j, good in zip(near, ok):  # rewire through the new node where cheaper
