@@ -91,7 +91,8 @@ def throughput_series(docs: dict[str, dict]) -> dict[str, list[tuple[int, float]
             backend = r.get("backend") or r.get("physics") or "?"
             series.setdefault(f"{kind} {backend} ({tag})", []).append((n, sps))
             if r.get("raw_batch_steps_per_s"):
-                series.setdefault(f"raw mujoco.batch ({tag})", []).append((n, r["raw_batch_steps_per_s"]))
+                # per file: two files of one tag may come from different machines
+                series.setdefault(f"raw mujoco.batch ({tag}, {kind})", []).append((n, r["raw_batch_steps_per_s"]))
     return {k: sorted(set(v)) for k, v in series.items()}
 
 
@@ -103,7 +104,7 @@ def plot_throughput(series: dict, out: Path) -> bool:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 4.5))
     for label, pts in sorted(series.items()):
         ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=label)
     ax.set_xscale("log", base=2)
@@ -112,7 +113,7 @@ def plot_throughput(series: dict, out: Path) -> bool:
     ax.set_ylabel("env steps / s")
     ax.set_title("Throughput vs number of envs")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -165,7 +166,8 @@ COMPARE_COLS = [
     "trainer", "physics", "num_envs", "env_steps_per_s", "env_steps_per_s_incl_compile", "compile_s",
     "first_step_s", "time_to_98_s", "steps_to_98", "env_steps", "wall_s", "max_success", "notes",
 ]
-THROUGHPUT_COLS = ["backend", "physics", "num_envs", "env_steps_per_s", "raw_batch_steps_per_s", "ratio_to_raw", "compile_s"]
+THROUGHPUT_COLS = ["backend", "physics", "num_envs", "env_steps_per_s", "train_steps_per_s", "bare_rollout_steps_per_s",
+                   "ratio_to_bare", "raw_batch_steps_per_s", "ratio_to_raw", "compile_s"]
 
 
 def build(results: Path, exclude: tuple[str, ...]) -> Path:
