@@ -3,12 +3,16 @@
     python -m armjax.deploy export runs/foo -o policy.onnx   # writes and verifies the graph
     python -m armjax.deploy safety runs/foo --min-clearance 0 0.01   # held-out scenes, filter off / on
 
-The ONNX graph is the deterministic policy of a `continuous` or
-`continuous_tanh` run: raw observation (N, obs_size) → action (N, 6) in
-[−1, 1], the observation normalizer, actor trunk, mean head and the clip the
-environment applies all inside. An action is a joint-target increment in
-units of the joint's velocity limit × control period; those constants, the
-joint limits and the observation size travel in the model's metadata.
+The ONNX graph is the deterministic policy of a run: raw observation
+(N, obs_size) → action (N, 6) in [−1, 1], with the observation normalizer,
+actor trunk and head inside, and then what turns the head into joint
+commands: for `continuous`/`continuous_tanh` the mean (squashed) and the
+clip the environment applies; for the categorical spaces (`joint_steps`,
+`flat_discrete`) the arg-max action's row of its command table; for
+`multi_discrete` each joint's arg-max bin value. An action is a joint-target
+increment in units of the joint's velocity limit × control period; those
+constants, the joint limits and the observation size travel in the model's
+metadata.
 
 The safety filter (`safety_filter`) is a pure function over one env state and
 its command, for the compiled loop or a robot-side check. It replaces a
@@ -35,14 +39,17 @@ import numpy as np
 
 from armjax.envs.base import Env, State
 
-EXPORTABLE_SPACES = ("continuous", "continuous_tanh")
+CONTINUOUS_SPACES = ("continuous", "continuous_tanh")
+# one categorical whose action indexes a fixed table of joint commands
+TABLE_SPACES = ("joint_steps", "flat_discrete")
+EXPORTABLE_SPACES = CONTINUOUS_SPACES + TABLE_SPACES + ("multi_discrete",)
 ONNX_ACTIVATIONS = ("tanh", "relu", "elu", "silu")
 OPSET = 17
 
 
 # ------------------------------------------------------------------ ONNX export
 def _policy_layers(run: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
-    """The actor's dense layers (kernel, bias), trunk then mean head, and the trunk activation."""
+    """The actor's dense layers (kernel, bias), trunk then head, and the trunk activation."""
     if run.space.name not in EXPORTABLE_SPACES:
         raise ValueError(f"action_space={run.space.name!r} cannot be exported to ONNX; "
                          f"exportable: {', '.join(EXPORTABLE_SPACES)}")
@@ -67,8 +74,8 @@ def onnx_model(run: Any):
     obs_size = run.env.observation_size
     nodes, inits = [], []
 
-    def const(name: str, value: np.ndarray) -> str:
-        inits.append(numpy_helper.from_array(np.asarray(value, np.float32), name))
+    def const(name: str, value: np.ndarray, dtype: type = np.float32) -> str:
+        inits.append(numpy_helper.from_array(np.asarray(value, dtype), name))
         return name
 
     x = "obs"
@@ -84,7 +91,7 @@ def onnx_model(run: Any):
         x = "normalized"
     for i, (kernel, bias) in enumerate(layers):
         last = i == len(layers) - 1
-        out = "mean" if last else f"h{i}"
+        out = "head" if last else f"h{i}"
         nodes.append(helper.make_node("Gemm", [x, const(f"W{i}", kernel), const(f"b{i}", bias)],
                                       [out if last else f"z{i}"]))
         if not last:
@@ -98,10 +105,7 @@ def onnx_model(run: Any):
             else:  # silu
                 nodes += [helper.make_node("Sigmoid", [z], [f"s{i}"]), helper.make_node("Mul", [z, f"s{i}"], [out])]
         x = out
-    if run.space.name == "continuous_tanh":
-        nodes.append(helper.make_node("Tanh", [x], ["squashed"]))
-        x = "squashed"
-    nodes.append(helper.make_node("Clip", [x, const("lo1", np.float32(-1)), const("hi1", np.float32(1))], ["action"]))
+    nodes += _command_nodes(run, x, const)
 
     graph = helper.make_graph(
         nodes, "armjax_policy",
@@ -125,6 +129,29 @@ def onnx_model(run: Any):
     return model
 
 
+def _command_nodes(run: Any, head: str, const: Callable[..., str]) -> list:
+    """Nodes from the head's output `head` to "action", the joint commands (N, nu)."""
+    from onnx import helper
+
+    space, nu = run.space, run.env.action_size
+    if space.name in CONTINUOUS_SPACES:
+        nodes = []
+        if space.name == "continuous_tanh":
+            nodes.append(helper.make_node("Tanh", [head], ["squashed"]))
+            head = "squashed"
+        return nodes + [helper.make_node("Clip", [head, const("lo1", np.float32(-1)), const("hi1", np.float32(1))],
+                                         ["action"])]
+    # ArgMax keeps the first of equal maxima, as jnp.argmax does
+    if space.name in TABLE_SPACES:
+        table = np.asarray(space.decode(jnp.arange(space.num_actions), run.env, None))  # (actions, nu)
+        return [helper.make_node("ArgMax", [head], ["index"], axis=1, keepdims=0),
+                helper.make_node("Gather", [const("command_table", table), "index"], ["action"], axis=0)]
+    # multi_discrete: the head's nu·K logits, joint-major
+    return [helper.make_node("Reshape", [head, const("logit_shape", [-1, nu, space.bins], np.int64)], ["logits"]),
+            helper.make_node("ArgMax", ["logits"], ["bin"], axis=2, keepdims=0),
+            helper.make_node("Gather", [const("bin_values", np.asarray(space.values)), "bin"], ["action"], axis=0)]
+
+
 def export_onnx(run: Any, path: Path | str) -> Path:
     import onnx
 
@@ -146,7 +173,7 @@ def onnx_gap(run: Any, path: Path | str, observations: np.ndarray) -> float:
 
 def _jax_actions(run: Any, observations: np.ndarray) -> np.ndarray:
     raw = run.trainer.policy(run.params, run.obs_stats, jnp.asarray(observations))
-    return np.asarray(run.space.decode(raw, run.env, None))  # the continuous spaces' clip
+    return np.asarray(run.space.decode(raw, run.env, None))
 
 
 # --------------------------------------------------------------- safety filter

@@ -49,6 +49,19 @@ def test_onnx_policy_matches_jax(obstacle_env, tmp_path, space_name, activation)
     assert np.abs(deploy._jax_actions(run, obs)).max() == 1.0
 
 
+@pytest.mark.parametrize("space_name", ["joint_steps", "flat_discrete", "multi_discrete"])
+def test_onnx_discrete_policy_matches_jax(obstacle_env, tmp_path, space_name):
+    """The arg-max action decoded to joint commands: identical to JAX's, and
+    more than one distinct command over the batch (the lookup is exercised)."""
+    obs = np.random.default_rng(2).normal(size=(256, obstacle_env.observation_size)).astype(np.float32) * 3
+    # a louder head than the untrained 0.01 scale: no near-ties for float32 rounding to flip
+    run = _run(obstacle_env, space_name, head_scale=300.0)
+    path = deploy.export_onnx(run, tmp_path / "policy.onnx")
+    assert deploy.onnx_gap(run, path, obs) == 0.0
+    want = deploy._jax_actions(run, obs)
+    assert want.shape == (256, obstacle_env.action_size) and len(np.unique(want, axis=0)) > 1
+
+
 def test_export_refuses_what_it_cannot_express(obstacle_env, tmp_path):
     with pytest.raises(ValueError, match="action_space='h_ppo' cannot be exported to ONNX; exportable: continuous"):
         deploy.export_onnx(_run(obstacle_env, "h_ppo"), tmp_path / "x.onnx")
