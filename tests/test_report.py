@@ -21,7 +21,7 @@ def test_report_tables_and_series(tmp_path):
     assert "| backend | num_envs | train_steps_per_s | bare_rollout_steps_per_s | ratio_to_bare |" in text
     assert "65,000" in text and "broken-cpu.json" in text
 
-    docs, skipped = report.load(tmp_path, report.EXCLUDE)
+    docs, _ = report.load(tmp_path, report.EXCLUDE)
     series = report.throughput_series(docs)
     # the two files share a tag but may come from different machines: one raw line each
     assert series["raw mujoco.batch (cpu-2core, env_throughput)"] == [(1024, 75e3)]
