@@ -38,7 +38,9 @@ class PlannerConfig:
     step: float = 0.3  # rad: longest tree edge (Euclidean in joint space)
     resolution: float = 0.02  # rad between the checked configurations along an edge
     goal_bias: float = 0.1  # probability of sampling the goal
-    radius: float = 0.9  # rad: the rewiring neighbourhood of RRT*
+    # rad: the rewiring neighbourhood of RRT*, at most `step` (the longest
+    # edge the batched check covers)
+    radius: float = 0.9
     neighbours: int = 32  # at most this many of them (one compiled batch size)
     max_iterations: int = 4000
     # after the first solution, keep improving it this many iterations
@@ -104,18 +106,23 @@ def _pad(x: np.ndarray, k: int) -> jax.Array:
     return jnp.asarray(np.concatenate([x, np.repeat(x[-1:], k - len(x), 0)]) if len(x) < k else x, jnp.float32)
 
 
+def _clear(env: Env, margin: float):
+    """(N, nq), obstacles → (N,) bool: the configurations that keep the margin."""
+    return jax.vmap(lambda q, obs: env.collision_margin(q, obs) >= margin, in_axes=(0, None))
+
+
 @functools.lru_cache(maxsize=8)
 def _free_fn(env: Env, margin: float):
-    return jax.jit(lambda q, obs: jax.vmap(lambda x: env.collision_margin(x, obs) >= margin)(q))
+    return jax.jit(_clear(env, margin))
 
 
 @functools.lru_cache(maxsize=8)
 def _edges_fn(env: Env, margin: float, points: int):
     t = jnp.linspace(0.0, 1.0, points)
+    clear = _clear(env, margin)
 
     def one(a, b, obs):
-        qs = a + t[:, None] * (b - a)
-        return jnp.all(jax.vmap(lambda x: env.collision_margin(x, obs) >= margin)(qs))
+        return jnp.all(clear(a + t[:, None] * (b - a), obs))
 
     return jax.jit(jax.vmap(one, in_axes=(0, 0, None)))
 
@@ -132,6 +139,7 @@ def rrt_star(checker: Checker, start: np.ndarray, goal: np.ndarray, lo: np.ndarr
     parent = [-1]
     children: list[list[int]] = [[]]
     best, best_cost, found_at = None, np.inf, None
+    reach = min(config.radius, config.step)  # edges longer than `step` go unchecked
 
     def reparent(j: int, new_parent: int, new_cost: float) -> None:
         children[parent[j]].remove(j)
@@ -160,8 +168,7 @@ def rrt_star(checker: Checker, start: np.ndarray, goal: np.ndarray, lo: np.ndarr
         new = sample if length <= config.step else nodes[nearest] + direction * (config.step / length)
         dn = np.linalg.norm(nodes[:n] - new, axis=1)
         near = np.argsort(dn)[: config.neighbours]
-        near = near[dn[near] <= max(config.radius, dn[nearest] + 1e-9)]
-        near = near[dn[near] <= config.step + 1e-9]  # edges the batched check covers
+        near = near[dn[near] <= max(reach, dn[nearest]) + 1e-9]
         if len(near) == 0:
             continue
         ok = checker.edges(nodes[near], np.repeat(new[None], len(near), 0))
