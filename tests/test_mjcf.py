@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from armjax.mjcf import MJCF_DIR, URDFError, convert_urdf, load_model
+from armjax.mjcf import MJCF_DIR, ConvertConfig, URDFError, convert_urdf, load_model
 
 REPO = Path(__file__).resolve().parents[1]
 AUBO_URDF = REPO / "mjcf" / "aubo_i5.urdf"
@@ -39,10 +39,24 @@ def test_committed_xml_is_reproduced() -> None:
 
 def test_cli_writes_same_xml(tmp_path: Path) -> None:
     out = tmp_path / "a.xml"
-    res = subprocess.run([sys.executable, "-m", "armjax.mjcf", "convert", str(AUBO_URDF),
+    res = subprocess.run([sys.executable, "-m", "armjax.cli.mjcf", "convert", str(AUBO_URDF),
                           "-o", str(out)], cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert out.read_text() == (MJCF_DIR / "aubo_i5.xml").read_text()
+
+
+def test_config_settings_reach_the_model() -> None:
+    home = [0.1, -0.2, 0.3, 0.0, 0.5, -0.1]
+    cfg = ConvertConfig(kp=500.0, force_limit=[100.0, 110, 120, 130, 140, 150], home=home,
+                        timestep=0.002)
+    model = mujoco.MjModel.from_xml_string(convert_urdf(UR_URDF, cfg))
+    np.testing.assert_allclose(model.actuator_gainprm[:, 0], 500.0)
+    np.testing.assert_allclose(model.actuator_forcerange[:, 1], [100, 110, 120, 130, 140, 150])
+    np.testing.assert_allclose(model.key("home").qpos, home)
+    assert model.opt.timestep == pytest.approx(0.002)
+    assert convert_urdf(UR_URDF, ConvertConfig()) == convert_urdf(UR_URDF)
+    with pytest.raises(ValueError, match="kv: expected 6 values, got 2"):
+        convert_urdf(UR_URDF, ConvertConfig(kv=[1.0, 2.0]))
 
 
 # ------------------------------------------------------- independent URDF FK
@@ -287,7 +301,7 @@ def test_missing_file_raises(tmp_path: Path) -> None:
 
 def test_cli_bad_input_exits_2(tmp_path: Path) -> None:
     path = _write(tmp_path, "branch.urdf", BAD["branching"][0])
-    res = subprocess.run([sys.executable, "-m", "armjax.mjcf", "convert", str(path)],
+    res = subprocess.run([sys.executable, "-m", "armjax.cli.mjcf", "convert", str(path)],
                          cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
