@@ -19,6 +19,7 @@ import dataclasses
 import functools
 import math
 import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -52,7 +53,7 @@ class PlannerConfig:
     spline_samples: int = 200
     seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("margin", "step", "resolution", "radius"):
             if getattr(self, name) < 0 or (name != "margin" and getattr(self, name) == 0):
                 raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
@@ -106,103 +107,176 @@ def _pad(x: np.ndarray, k: int) -> jax.Array:
     return jnp.asarray(np.concatenate([x, np.repeat(x[-1:], k - len(x), 0)]) if len(x) < k else x, jnp.float32)
 
 
-def _clear(env: Env, margin: float):
+def _clear(env: Env, margin: float) -> Callable[[jax.Array, dict | None], jax.Array]:
     """(N, nq), obstacles → (N,) bool: the configurations that keep the margin."""
     return jax.vmap(lambda q, obs: env.collision_margin(q, obs) >= margin, in_axes=(0, None))
 
 
 @functools.lru_cache(maxsize=8)
-def _free_fn(env: Env, margin: float):
+def _free_fn(env: Env, margin: float) -> Callable[[jax.Array, dict | None], jax.Array]:
     return jax.jit(_clear(env, margin))
 
 
 @functools.lru_cache(maxsize=8)
-def _edges_fn(env: Env, margin: float, points: int):
+def _edges_fn(env: Env, margin: float, points: int) -> Callable[[jax.Array, jax.Array, dict | None], jax.Array]:
     t = jnp.linspace(0.0, 1.0, points)
     clear = _clear(env, margin)
 
-    def one(a, b, obs):
+    def one(a: jax.Array, b: jax.Array, obs: dict | None) -> jax.Array:
         return jnp.all(clear(a + t[:, None] * (b - a), obs))
 
     return jax.jit(jax.vmap(one, in_axes=(0, 0, None)))
+
+
+class _Tree:
+    """An RRT* tree in preallocated storage; a node's cost is its path length from the root."""
+
+    def __init__(self, root: np.ndarray, capacity: int):
+        self.nodes = np.zeros((capacity, len(root)))
+        self.nodes[0] = root
+        self.cost = np.zeros(capacity)
+        self.parent: list[int] = [-1]
+        self.children: list[list[int]] = [[]]
+
+    def __len__(self) -> int:
+        return len(self.parent)
+
+    def add(self, q: np.ndarray, parent: int, cost: float) -> int:
+        k = len(self.parent)
+        self.nodes[k] = q
+        self.parent.append(parent)
+        self.cost[k] = cost
+        self.children.append([])
+        self.children[parent].append(k)
+        return k
+
+    def reparent(self, j: int, new_parent: int, new_cost: float) -> None:
+        self.children[self.parent[j]].remove(j)
+        self.parent[j] = new_parent
+        self.children[new_parent].append(j)
+        delta = new_cost - self.cost[j]
+        stack = [j]
+        while stack:  # the subtree's costs move with it
+            k = stack.pop()
+            self.cost[k] += delta
+            stack.extend(self.children[k])
+
+    def path_to(self, k: int) -> list[np.ndarray]:
+        """Copies of the configurations from the root to node `k`."""
+        path = []
+        while k != -1:
+            path.append(self.nodes[k].copy())
+            k = self.parent[k]
+        return path[::-1]
+
+
+@dataclasses.dataclass
+class _Best:
+    """The node the cheapest known solution leaves the tree from, straight to the goal."""
+
+    node: int | None = None
+    cost: float = np.inf
+    found_at: int | None = None  # the iteration of the first solution
+
+
+def _sample(rng: np.random.Generator, goal: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+            box: tuple[np.ndarray, np.ndarray], config: PlannerConfig) -> np.ndarray:
+    # one draw chooses: the goal with probability goal_bias, else the box with
+    # probability box_probability
+    r = rng.random()
+    if r < config.goal_bias:
+        return goal
+    in_box = r < config.goal_bias + (1 - config.goal_bias) * config.box_probability
+    return rng.uniform(*box) if in_box else rng.uniform(lo, hi)
+
+
+def _steer(tree: _Tree, sample: np.ndarray, step: float) -> tuple[np.ndarray, int]:
+    """The point at most `step` from the node nearest the sample towards it, and that node."""
+    nodes = tree.nodes[: len(tree)]
+    nearest = int(np.argmin(np.linalg.norm(nodes - sample, axis=1)))
+    direction = sample - nodes[nearest]
+    length = np.linalg.norm(direction)
+    return (sample if length <= step else nodes[nearest] + direction * (step / length)), nearest
+
+
+def _near(tree: _Tree, new: np.ndarray, nearest: int, reach: float,
+          neighbours: int) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate parents of `new` (node indices) and every node's distance to it."""
+    dist = np.linalg.norm(tree.nodes[: len(tree)] - new, axis=1)
+    near = np.argsort(dist)[:neighbours]
+    # the node it was steered from stays a candidate even beyond `reach`
+    return near[dist[near] <= max(reach, dist[nearest]) + 1e-9], dist
+
+
+def _choose_parent(checker: Checker, tree: _Tree, new: np.ndarray, near: np.ndarray,
+                   dist: np.ndarray) -> tuple[int, float, np.ndarray] | None:
+    """The candidate with the cheapest clear edge to `new`, the cost through it, and
+    which candidates' edges are clear; None where none is."""
+    if len(near) == 0:
+        return None
+    ok = checker.edges(tree.nodes[near], np.repeat(new[None], len(near), 0))
+    if not ok.any():
+        return None
+    through = tree.cost[near] + dist[near]
+    through[~ok] = np.inf
+    return int(near[np.argmin(through)]), through.min(), ok
+
+
+def _rewire(tree: _Tree, k: int, clear: np.ndarray, dist: np.ndarray) -> None:
+    """Hang the nodes `clear` (with a checked edge to node k) from k where that is cheaper."""
+    for j in clear:
+        if j != tree.parent[k] and tree.cost[k] + dist[j] < tree.cost[j] - 1e-12:
+            tree.reparent(int(j), k, tree.cost[k] + dist[j])
+
+
+def _extend(checker: Checker, tree: _Tree, sample: np.ndarray, reach: float,
+            config: PlannerConfig) -> tuple[int, np.ndarray] | None:
+    """One RRT* step towards `sample`: the new node's index and configuration, or None."""
+    new, nearest = _steer(tree, sample, config.step)
+    near, dist = _near(tree, new, nearest, reach, config.neighbours)
+    choice = _choose_parent(checker, tree, new, near, dist)
+    if choice is None:
+        return None
+    parent, cost, ok = choice
+    k = tree.add(new, parent, cost)
+    # edge checks are symmetric: the clear parent candidates are the clear rewiring ones
+    _rewire(tree, k, near[ok], dist)
+    return k, new
+
+
+def _connect_goal(checker: Checker, tree: _Tree, best: _Best, k: int, new: np.ndarray,
+                  goal: np.ndarray, step: float, it: int) -> None:
+    """Take node k (configuration `new`) as the best solution where its straight goal edge
+    is clear and cheaper, then bring the best cost up to date."""
+    to_goal = np.linalg.norm(goal - new)
+    if to_goal <= step and tree.cost[k] + to_goal < best.cost and checker.segment(new, goal):
+        best.node, best.cost = k, tree.cost[k] + to_goal
+        best.found_at = best.found_at or it
+    if best.node is not None:
+        # rewiring may have lowered the best node's cost since
+        best.cost = tree.cost[best.node] + np.linalg.norm(goal - tree.nodes[best.node])
 
 
 def rrt_star(checker: Checker, start: np.ndarray, goal: np.ndarray, lo: np.ndarray, hi: np.ndarray,
              config: PlannerConfig) -> tuple[list[np.ndarray] | None, int, int]:
     """The cheapest tree path start → goal found (None if none), iterations, tree size."""
     rng = np.random.default_rng(config.seed)
-    box_lo = np.maximum(lo, np.minimum(start, goal) - config.box_margin)
-    box_hi = np.minimum(hi, np.maximum(start, goal) + config.box_margin)
-    nodes = np.zeros((config.max_iterations + 2, len(start)))
-    nodes[0] = start
-    cost = np.zeros(len(nodes))
-    parent = [-1]
-    children: list[list[int]] = [[]]
-    best, best_cost, found_at = None, np.inf, None
+    box = (np.maximum(lo, np.minimum(start, goal) - config.box_margin),
+           np.minimum(hi, np.maximum(start, goal) + config.box_margin))
+    tree = _Tree(start, config.max_iterations + 2)
+    best = _Best()
     reach = min(config.radius, config.step)  # edges longer than `step` go unchecked
-
-    def reparent(j: int, new_parent: int, new_cost: float) -> None:
-        children[parent[j]].remove(j)
-        parent[j] = new_parent
-        children[new_parent].append(j)
-        delta = new_cost - cost[j]
-        stack = [j]
-        while stack:  # the subtree's costs move with it
-            k = stack.pop()
-            cost[k] += delta
-            stack.extend(children[k])
-
     it = 0
     for it in range(1, config.max_iterations + 1):
-        n = len(parent)
-        r = rng.random()
-        if r < config.goal_bias:
-            sample = goal
-        else:
-            in_box = r < config.goal_bias + (1 - config.goal_bias) * config.box_probability
-            sample = rng.uniform(box_lo, box_hi) if in_box else rng.uniform(lo, hi)
-        d = np.linalg.norm(nodes[:n] - sample, axis=1)
-        nearest = int(np.argmin(d))
-        direction = sample - nodes[nearest]
-        length = np.linalg.norm(direction)
-        new = sample if length <= config.step else nodes[nearest] + direction * (config.step / length)
-        dn = np.linalg.norm(nodes[:n] - new, axis=1)
-        near = np.argsort(dn)[: config.neighbours]
-        near = near[dn[near] <= max(reach, dn[nearest]) + 1e-9]
-        if len(near) == 0:
+        grown = _extend(checker, tree, _sample(rng, goal, lo, hi, box, config), reach, config)
+        if grown is None:
             continue
-        ok = checker.edges(nodes[near], np.repeat(new[None], len(near), 0))
-        if not ok.any():
-            continue
-        through = cost[near] + dn[near]
-        through[~ok] = np.inf
-        p = int(near[np.argmin(through)])
-        k = n
-        nodes[k] = new
-        parent.append(p)
-        cost[k] = through.min()
-        children.append([])
-        children[p].append(k)
-        for j, good in zip(near, ok):  # rewire through the new node where cheaper
-            if good and j != p and cost[k] + dn[j] < cost[j] - 1e-12:
-                reparent(int(j), k, cost[k] + dn[j])
-        to_goal = np.linalg.norm(goal - new)
-        if to_goal <= config.step and cost[k] + to_goal < best_cost and checker.segment(new, goal):
-            best, best_cost = k, cost[k] + to_goal
-            found_at = found_at or it
-        if best is not None:
-            # rewiring may have lowered the best node's cost since
-            best_cost = cost[best] + np.linalg.norm(goal - nodes[best])
-            if it - found_at >= config.improve_iterations:
-                break
-    if best is None:
-        return None, it, len(parent)
-    path = [goal]
-    k = best
-    while k != -1:
-        path.append(nodes[k].copy())
-        k = parent[k]
-    return path[::-1], it, len(parent)
+        _connect_goal(checker, tree, best, *grown, goal, config.step, it)
+        if best.node is not None and it - best.found_at >= config.improve_iterations:
+            break
+    if best.node is None:
+        return None, it, len(tree)
+    return tree.path_to(best.node) + [goal], it, len(tree)
 
 
 def shortcut(checker: Checker, path: list[np.ndarray]) -> np.ndarray:
