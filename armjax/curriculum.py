@@ -20,11 +20,13 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from armjax import schema
+
 
 @dataclasses.dataclass(frozen=True)
 class CurriculumConfig:
     # each stage: task parameter -> value; empty: no curriculum
-    stages: tuple[dict[str, float], ...] = ()
+    stages: tuple[dict[str, Any], ...] = ()
     # advance when the bias-corrected moving average of the training success
     # rate (over ~`window` iterations) reaches `threshold` ...
     threshold: float = 0.9
@@ -68,14 +70,8 @@ class CurriculumState:
 
 def make_config(options: dict | None) -> CurriculumConfig:
     """A CurriculumConfig from the `curriculum` config group (or None: off)."""
-    opts = dict(options or {})
-    fields = {f.name for f in dataclasses.fields(CurriculumConfig)}
-    opts.pop("name", None)
-    bad = sorted(set(opts) - fields)
-    if bad:
-        raise ValueError(f"unknown curriculum option(s) {bad}; valid: {', '.join(sorted(fields))}")
-    opts["stages"] = tuple(dict(s) for s in (opts.get("stages") or ()))
-    return CurriculumConfig(**opts)
+    opts = {k: v for k, v in (options or {}).items() if k != "name"}
+    return schema.build(CurriculumConfig, opts, "curriculum")
 
 
 def stage_table(config: CurriculumConfig, default_task: dict[str, jax.Array]) -> dict[str, jax.Array]:
@@ -126,3 +122,28 @@ def metrics(state: CurriculumState) -> dict[str, Any]:
         "curriculum/stage": state.stage.astype(jnp.float32),
         "curriculum/rolling_success": state.rolling_success,
     }
+
+
+@dataclasses.dataclass(frozen=True)
+class Schedule:
+    """The hook the PPO core calls (`make_train(..., schedule=...)`): task
+    parameters for the episodes about to start, and the schedule's state
+    after an iteration's outcome. The core knows nothing of the task."""
+
+    config: CurriculumConfig
+    table: dict[str, jax.Array]  # task parameter -> (num_stages,) values
+
+    def task(self, state: CurriculumState, batch: int) -> dict[str, jax.Array]:
+        return task_at(self.table, state.stage, batch)
+
+    def update(self, state: CurriculumState, summary: dict[str, jax.Array]) -> tuple[CurriculumState, dict]:
+        """(next state, metrics of the stage this iteration ran at); `summary`
+        is the iteration's pooled episode summary, so replicas advance together."""
+        return update(self.config, state, summary["success_rate"], summary["episodes"]), metrics(state)
+
+
+def schedule(config: CurriculumConfig | None, default_task: dict[str, jax.Array]) -> Schedule | None:
+    """The hook for an enabled curriculum over an env's `default_task()`; None when off."""
+    if config is None or not config.enabled:
+        return None
+    return Schedule(config, stage_table(config, default_task))

@@ -1,7 +1,7 @@
 """Deployment: a trained policy as an ONNX graph, and a safety filter for its commands.
 
-    python -m armjax.deploy export runs/foo -o policy.onnx   # writes and verifies the graph
-    python -m armjax.deploy safety runs/foo --min-clearance 0 0.01   # held-out scenes, filter off / on
+    python -m armjax deploy export runs/foo -o policy.onnx   # writes and verifies the graph
+    python -m armjax deploy safety runs/foo --min-clearance 0 0.01   # held-out scenes, filter off / on
 
 The ONNX graph is the deterministic policy of a run: raw observation
 (N, obs_size) → action (N, 6) in [−1, 1], with the observation normalizer,
@@ -25,11 +25,8 @@ does not shrink it. Holding (fraction 0) always qualifies.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import datetime
 import json
-import sys
 from pathlib import Path
 from typing import Any, Callable
 
@@ -37,6 +34,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from armjax import normalize
+from armjax.artifacts import Run
 from armjax.envs.base import Env, State
 
 CONTINUOUS_SPACES = ("continuous", "continuous_tanh")
@@ -48,7 +47,7 @@ OPSET = 17
 
 
 # ------------------------------------------------------------------ ONNX export
-def _policy_layers(run: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
+def _policy_layers(run: Run) -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
     """The actor's dense layers (kernel, bias), trunk then head, and the trunk activation."""
     if run.space.name not in EXPORTABLE_SPACES:
         raise ValueError(f"action_space={run.space.name!r} cannot be exported to ONNX; "
@@ -65,8 +64,8 @@ def _policy_layers(run: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
     return layers, act
 
 
-def onnx_model(run: Any):
-    """The deterministic policy of a loaded run (`armjax.run.load_run`) as an `onnx.ModelProto`."""
+def onnx_model(run: Run):
+    """The deterministic policy of a loaded run (`armjax.artifacts.load_run`) as an `onnx.ModelProto`."""
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
@@ -81,12 +80,12 @@ def onnx_model(run: Any):
     x = "obs"
     stats = jax.device_get(run.obs_stats)
     if run.trainer.config.normalize_observations and float(stats.count) > 0:
-        std = np.sqrt(np.asarray(stats.m2) / max(float(stats.count), 1.0) + 1e-8)
+        # the normalizer's own statistics and clip (RunningStats.normalize)
         nodes += [
             helper.make_node("Sub", [x, const("obs_mean", stats.mean)], ["centered"]),
-            helper.make_node("Div", ["centered", const("obs_std", std)], ["scaled"]),
-            helper.make_node("Clip", ["scaled", const("lo10", np.float32(-10)), const("hi10", np.float32(10))],
-                             ["normalized"]),
+            helper.make_node("Div", ["centered", const("obs_std", jax.device_get(stats.std))], ["scaled"]),
+            helper.make_node("Clip", ["scaled", const("lo_clip", np.float32(-normalize.CLIP)),
+                                      const("hi_clip", np.float32(normalize.CLIP))], ["normalized"]),
         ]
         x = "normalized"
     for i, (kernel, bias) in enumerate(layers):
@@ -129,7 +128,7 @@ def onnx_model(run: Any):
     return model
 
 
-def _command_nodes(run: Any, head: str, const: Callable[..., str]) -> list:
+def _command_nodes(run: Run, head: str, const: Callable[..., str]) -> list:
     """Nodes from the head's output `head` to "action", the joint commands (N, nu)."""
     from onnx import helper
 
@@ -152,7 +151,7 @@ def _command_nodes(run: Any, head: str, const: Callable[..., str]) -> list:
             helper.make_node("Gather", [const("bin_values", np.asarray(space.values)), "bin"], ["action"], axis=0)]
 
 
-def export_onnx(run: Any, path: Path | str) -> Path:
+def export_onnx(run: Run, path: Path | str) -> Path:
     import onnx
 
     path = Path(path)
@@ -161,7 +160,7 @@ def export_onnx(run: Any, path: Path | str) -> Path:
     return path
 
 
-def onnx_gap(run: Any, path: Path | str, observations: np.ndarray) -> float:
+def onnx_gap(run: Run, path: Path | str, observations: np.ndarray) -> float:
     """Largest |ONNX − JAX| action component over `observations` (onnxruntime on the CPU)."""
     import onnxruntime as ort
 
@@ -171,9 +170,8 @@ def onnx_gap(run: Any, path: Path | str, observations: np.ndarray) -> float:
     return float(np.max(np.abs(got - want)))
 
 
-def _jax_actions(run: Any, observations: np.ndarray) -> np.ndarray:
-    raw = run.trainer.policy(run.params, run.obs_stats, jnp.asarray(observations))
-    return np.asarray(run.space.decode(raw, run.env, None))
+def _jax_actions(run: Run, observations: np.ndarray) -> np.ndarray:
+    return np.asarray(run.trainer.act(run.params, run.obs_stats, jnp.asarray(observations)))
 
 
 # --------------------------------------------------------------- safety filter
@@ -220,57 +218,3 @@ def filtered_actor(env: Env, act: Callable, config: SafetyConfig = SafetyConfig(
         return check(states, act(states, key))[0]
 
     return safe
-
-
-# ------------------------------------------------------------------------- CLI
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m armjax.deploy", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="command", required=True)
-    e = sub.add_parser("export", help="write the policy as ONNX and check it against JAX")
-    e.add_argument("run_dir", type=Path)
-    e.add_argument("-o", "--output", type=Path, default=None, help="default: <run_dir>/policy.onnx")
-    e.add_argument("--check-episodes", type=int, default=64, help="held-out scenes whose observations check it")
-    s = sub.add_parser("safety", help="held-out scenes with the safety filter off and on")
-    s.add_argument("run_dir", type=Path)
-    s.add_argument("--episodes", type=int, default=1000)
-    s.add_argument("--min-clearance", type=float, nargs="+", default=[SafetyConfig.min_clearance],
-                   help="one filter per value (m)")
-    s.add_argument("--json", type=Path, default=None, help="also write the table here")
-    args = p.parse_args(argv)
-
-    from armjax import scenes
-    from armjax.run import load_run
-
-    try:
-        run = load_run(args.run_dir)
-        if args.command == "export":
-            path = export_onnx(run, args.output or args.run_dir / "policy.onnx")
-            obs = np.asarray(scenes.scene_set(run.env, args.check_episodes).obs)
-            gap = onnx_gap(run, path, obs)
-            print(f"wrote {path} ({path.stat().st_size:,} bytes); max |onnx - jax| over "
-                  f"{len(obs)} held-out observations: {gap:.2e}")
-            return 0 if gap < 1e-4 else 1
-        filters = {f"min_clearance={m}": SafetyConfig(min_clearance=m) for m in args.min_clearance}
-    except (FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    rows = {"off": scenes.evaluate_run(run, args.episodes)}
-    rows.update({k: scenes.evaluate_run(run, args.episodes, safety=cfg) for k, cfg in filters.items()})
-    table = [{"filter": k, "success_rate": r["success_rate"], "collision_rate": r["collision_rate"],
-              "timeouts": r["failures"]["timeouts"],
-              "min_clearance_p5_m": r.get("min_clearance_percentiles_m", {}).get("5")} for k, r in rows.items()]
-    print(f"{run.config['env']['name']} policy {args.run_dir}, {args.episodes} held-out scenes")
-    print(f"{'filter':20s} {'success':>8s} {'collision':>10s} {'timeouts':>9s} {'clearance p5 (m)':>17s}")
-    for t in table:
-        p5 = float("nan") if t["min_clearance_p5_m"] is None else t["min_clearance_p5_m"]
-        print(f"{t['filter']:20s} {t['success_rate']:8.1%} {t['collision_rate']:10.1%} {t['timeouts']:9d} {p5:17.4f}")
-    if args.json:
-        doc = {"benchmark": "safety", "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-               "run": str(args.run_dir), "episodes": args.episodes, "rows": table, "scenes": rows}
-        args.json.write_text(json.dumps(doc, indent=2) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

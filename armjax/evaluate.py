@@ -1,6 +1,6 @@
 """Evaluation: success, collision, final distance and length over parallel episodes.
 
-    python -m armjax.evaluate runs/<name> [episodes=1000] [--video out.mp4]
+    python -m armjax evaluate runs/<name> [episodes=1000] [--video out.mp4]
 
 Every environment plays exactly one episode (no auto-reset); its outcome is
 read when it first ends. Deterministic evaluation uses the policy's mode
@@ -9,10 +9,6 @@ read when it first ends. Deterministic evaluation uses the policy's mode
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
-from pathlib import Path
 from typing import Any, Callable
 
 import jax
@@ -20,6 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from armjax.envs.base import Env, State
+from armjax.normalize import RunningStats
+from armjax.ppo import Trainer
+
+Actor = Callable[[State, jax.Array], jax.Array]  # (states, key) -> env commands
 
 
 def rollout_episodes(
@@ -43,7 +43,7 @@ def rollout_episodes(
     if states is None:
         k_reset, key = jax.random.split(key)
         states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
-    horizon = env.config.episode_length
+    horizon = env.episode_length
     zeros = jnp.zeros(episodes)
     outcome = {
         "ended": jnp.zeros(episodes, bool),
@@ -105,17 +105,16 @@ def summarize(out: dict[str, jax.Array]) -> dict[str, float]:
     }
 
 
-def make_actor(trainer, space, env, params, obs_stats, deterministic: bool):
+def make_actor(trainer: Trainer, params: Any, obs_stats: RunningStats, deterministic: bool) -> Actor:
     """The `act(states, key)` callable of a trained policy."""
 
     def act(states: State, key: jax.Array) -> jax.Array:
-        raw = trainer.policy(params, obs_stats, states.obs, None if deterministic else key)
-        return space.decode(raw, env, states)
+        return trainer.act(params, obs_stats, states.obs, None if deterministic else key, states)
 
     return act
 
 
-def evaluation(env: Env, space, trainer, episodes: int) -> Callable[..., dict[str, jax.Array]]:
+def evaluation(env: Env, trainer: Trainer, episodes: int) -> Callable[..., dict[str, jax.Array]]:
     """The pure program behind `evaluate`: `(params, obs_stats, key) -> per-episode outcomes`.
 
     Both modes play in one batch of 2 × `episodes` environments over the same
@@ -131,13 +130,9 @@ def evaluation(env: Env, space, trainer, episodes: int) -> Callable[..., dict[st
         states = jax.tree.map(lambda x: jnp.concatenate([x, x]), scenes)
 
         def act(states: State, k: jax.Array) -> jax.Array:
-            obs = states.obs
-            raw = jax.tree.map(
-                lambda a, b: jnp.concatenate([a, b]),
-                trainer.policy(params, obs_stats, obs[:episodes]),
-                trainer.policy(params, obs_stats, obs[episodes:], k),
-            )
-            return space.decode(raw, env, states)
+            half = [jax.tree.map(lambda x: x[h], states) for h in (slice(None, episodes), slice(episodes, None))]
+            return jnp.concatenate([trainer.act(params, obs_stats, half[0].obs, None, half[0]),
+                                    trainer.act(params, obs_stats, half[1].obs, k, half[1])])
 
         return rollout_episodes(env, act, k_act, 2 * episodes, states=states)[0]
 
@@ -145,56 +140,15 @@ def evaluation(env: Env, space, trainer, episodes: int) -> Callable[..., dict[st
 
 
 def evaluate(
-    env: Env, space, trainer, params, obs_stats, key: jax.Array, episodes: int = 1000,
+    env: Env, trainer: Trainer, params: Any, obs_stats: RunningStats, key: jax.Array, episodes: int = 1000,
     program: Callable[..., dict[str, jax.Array]] | None = None,
 ) -> dict[str, dict[str, float]]:
     """`{"deterministic": {...}, "stochastic": {...}}` over the same `episodes` scenes.
 
-    `program`: `evaluation(env, space, trainer, episodes)` jitted or already
+    `program`: `evaluation(env, trainer, episodes)` jitted or already
     compiled (default: jitted here).
     """
-    program = program or jax.jit(evaluation(env, space, trainer, episodes))
+    program = program or jax.jit(evaluation(env, trainer, episodes))
     out = jax.device_get(program(params, obs_stats, key))
     halves = {"deterministic": slice(0, episodes), "stochastic": slice(episodes, None)}
     return {mode: summarize({k: v[h] for k, v in out.items()}) for mode, h in halves.items()}
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m armjax.evaluate", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("overrides", nargs="*", help="episodes=N seed=S")
-    p.add_argument("--video", type=Path, default=None, help="write an mp4 of deterministic rollouts")
-    p.add_argument("--video-episodes", type=int, default=4)
-    args = p.parse_args(argv)
-
-    opts = {"episodes": 1000, "seed": 12345}
-    for item in args.overrides:
-        k, _, v = item.partition("=")
-        if k not in opts or not v:
-            p.error(f"bad argument {item!r}; valid: " + ", ".join(f"{k}=N" for k in opts))
-        try:
-            opts[k] = int(float(v))
-        except ValueError:
-            p.error(f"{k} must be a number, got {v!r}")
-
-    from armjax.run import load_run
-
-    try:
-        run = load_run(args.run_dir)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    result = evaluate(run.env, run.space, run.trainer, run.params, run.obs_stats,
-                      jax.random.PRNGKey(opts["seed"]), opts["episodes"])
-    print(json.dumps(result, indent=2))
-    if args.video:
-        from armjax.render import render_policy_video
-
-        render_policy_video(run, args.video, episodes=args.video_episodes, seed=opts["seed"])
-        print(f"wrote {args.video}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

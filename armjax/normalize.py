@@ -7,6 +7,9 @@ import jax.numpy as jnp
 from flax import struct
 
 
+CLIP = 10.0  # normalized observations are clipped to ±CLIP
+
+
 @struct.dataclass
 class RunningStats:
     count: jax.Array
@@ -44,7 +47,7 @@ class RunningStats:
         m2 = self.m2 + sq + jnp.square(delta) * self.count * n / count
         return RunningStats(count=count, mean=mean, m2=m2)
 
-    def normalize(self, x: jax.Array, clip: float = 10.0) -> jax.Array:
+    def normalize(self, x: jax.Array, clip: float = CLIP) -> jax.Array:
         # before any data, pass observations through unchanged
         z = jnp.where(self.count > 0, (x - self.mean) / self.std, x)
         return jnp.clip(z, -clip, clip)

@@ -26,9 +26,9 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 
-from armjax.curriculum import CurriculumConfig
 from armjax.envs.base import Env
-from armjax.ppo.train import PPOConfig, Trainer, TrainState, make_train
+from armjax.ppo import PPOConfig, Trainer, TrainState, make_train
+from armjax.ppo.train import TaskSchedule
 from armjax.spaces.base import ActionSpace
 
 AXIS = "devices"
@@ -91,7 +91,7 @@ def make_parallel_train(
     space: ActionSpace,
     config: PPOConfig,
     devices: list[jax.Device],
-    curriculum: CurriculumConfig | None = None,
+    schedule: TaskSchedule | None = None,
 ) -> Trainer:
     """A `Trainer` whose `init`, `iterate` and `train` run data-parallel over `devices`.
 
@@ -100,9 +100,9 @@ def make_parallel_train(
     """
     mesh = Mesh(np.asarray(devices), (AXIS,))
     local_config = per_device_config(config, len(devices))
-    local = make_train(env, space, local_config, axis_name=AXIS, curriculum=curriculum)
+    local = make_train(env, space, local_config, axis_name=AXIS, schedule=schedule)
     # the state's structure (the axis plays no part in it)
-    plain = make_train(env, space, local_config, curriculum=curriculum)
+    plain = make_train(env, space, local_config, schedule=schedule)
     specs = state_specs(jax.eval_shape(plain.init, jax.random.PRNGKey(0)))
 
     def shard(f, in_specs, out_specs):

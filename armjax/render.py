@@ -8,13 +8,12 @@ so a frame shows exactly what the policy saw.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
-
 import jax
 import mujoco
 import numpy as np
 
-from armjax.envs.reach import SLOT_COUNT
+from armjax.artifacts import Run
+from armjax.evaluate import make_actor, rollout_episodes
 
 
 def _quat_z_to(direction: np.ndarray) -> np.ndarray:
@@ -30,20 +29,21 @@ def _quat_z_to(direction: np.ndarray) -> np.ndarray:
 class SceneRenderer:
     """Renders frames of the reach scene for given joint angles, target and obstacles."""
 
-    def __init__(self, model: mujoco.MjModel, width: int = 480, height: int = 360, camera: str = "front"):
-        self.model = model
+    def __init__(self, model: mujoco.MjModel, slots: int, width: int = 480, height: int = 360,
+                 camera: str = "front"):
+        self.model, self.slots = model, slots
         self.data = mujoco.MjData(model)
         self.renderer = mujoco.Renderer(model, height, width)
         self.camera = camera
         self._target = model.body("target").mocapid[0]
-        self._slots = [model.body(f"obstacle_{i}").mocapid[0] for i in range(SLOT_COUNT)]
-        self._sphere = [model.geom(f"obstacle_{i}_sphere").id for i in range(SLOT_COUNT)]
-        self._capsule = [model.geom(f"obstacle_{i}_capsule").id for i in range(SLOT_COUNT)]
+        self._slots = [model.body(f"obstacle_{i}").mocapid[0] for i in range(self.slots)]
+        self._sphere = [model.geom(f"obstacle_{i}_sphere").id for i in range(self.slots)]
+        self._capsule = [model.geom(f"obstacle_{i}_capsule").id for i in range(self.slots)]
 
     def set_task(self, target: np.ndarray, obstacles: dict | None) -> None:
         m, d = self.model, self.data
         d.mocap_pos[self._target] = target
-        for i in range(SLOT_COUNT):
+        for i in range(self.slots):
             active = obstacles is not None and bool(obstacles["active"][i])
             d.mocap_pos[self._slots[i]] = obstacles["center"][i] if active else (0.0, 0.0, -10.0)
             if not active:
@@ -65,16 +65,14 @@ class SceneRenderer:
         return self.renderer.render()
 
 
-def render_policy_video(run: Any, path: Path, episodes: int = 4, seed: int = 0, fps: int | None = None) -> Path:
-    """Deterministic rollouts of a trained run (`armjax.run.Run`) to an mp4."""
-    from armjax.evaluate import make_actor, rollout_episodes
-
+def render_policy_video(run: Run, path: Path, episodes: int = 4, seed: int = 0, fps: int | None = None) -> Path:
+    """Deterministic rollouts of a trained run (`armjax.artifacts.Run`) to an mp4."""
     env = run.env
-    act = make_actor(run.trainer, run.space, env, run.params, run.obs_stats, deterministic=True)
+    act = make_actor(run.trainer, run.params, run.obs_stats, deterministic=True)
     out, trace = jax.jit(lambda k: rollout_episodes(env, act, k, episodes, record=True))(jax.random.PRNGKey(seed))
     trace = jax.device_get(trace)
     out = jax.device_get(out)
-    renderer = SceneRenderer(env.model)
+    renderer = SceneRenderer(env.model, env.obstacle_slots)
     frames = []
     for e in range(episodes):
         obstacles = None if trace["obstacles"] is None else {k: v[e] for k, v in trace["obstacles"].items()}

@@ -14,7 +14,7 @@ from omegaconf import OmegaConf
 def per_backend(backend: str, cpu_value: Any, accelerator_value: Any) -> Any:
     """`${armjax.per_backend:${physics.backend},A,B}`: A where the physics is
     MuJoCo C (the CPU path), B where it is MJX (`auto` on an accelerator).
-    An unknown backend gives A; `armjax.run.build` then names it."""
+    An unknown backend gives A; `armjax.config.build` then names it."""
     if backend == "auto":
         from armjax.physics import resolve  # imports JAX: only when it must decide
 

@@ -1,7 +1,6 @@
 """Fixed held-out scene sets and their evaluation: success, collisions, clearance.
 
-    python -m armjax.scenes runs/<name> [--episodes 1000] [--seed S] [--stochastic]
-        [--set key=value ...]   # env overrides for the evaluation, e.g. perturbed dynamics
+    python -m armjax scenes runs/<name> [--episodes 1000] [--seed S] [--stochastic]
 
 A scene set is the first states of `n` episodes drawn from a seed that no
 training run uses (`HELDOUT_SEED`; training draws from PRNGKey(seed) with
@@ -15,18 +14,17 @@ happen, time-outs and how near they got, success per obstacle count.
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import json
-import sys
-from pathlib import Path
 from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from armjax.artifacts import Run
+from armjax.config import make_env
+from armjax.deploy import SafetyConfig, filtered_actor
 from armjax.envs.base import Env, State
+from armjax.evaluate import make_actor, rollout_episodes
 
 HELDOUT_SEED = 7_000_001
 
@@ -40,8 +38,6 @@ def play(
     env: Env, act: Callable[[State, jax.Array], jax.Array], scenes: State, key: jax.Array
 ) -> dict[str, jax.Array]:
     """Plays each scene once; per-episode success, collision, length, min clearance."""
-    from armjax.evaluate import rollout_episodes
-
     n = scenes.obs.shape[0]
     has_obstacles = "obstacles" in scenes.info
     inf = jnp.full(n, jnp.inf)
@@ -106,22 +102,18 @@ def _failures(out: dict[str, np.ndarray], scenes: State | None) -> dict[str, Any
 
 
 def evaluate_run(
-    run: Any, episodes: int = 1000, seed: int = HELDOUT_SEED, deterministic: bool = True,
-    env: Env | None = None, safety: Any = None,
+    run: Run, episodes: int = 1000, seed: int = HELDOUT_SEED, deterministic: bool = True,
+    env: Env | None = None, safety: SafetyConfig | None = None,
 ) -> dict[str, Any]:
-    """A loaded run's policy (`armjax.run.load_run`) on a held-out scene set.
+    """A loaded run's policy (`armjax.artifacts.load_run`) on a held-out scene set.
 
     `env`: evaluate in this env instead of the run's own (same observation
     and action sizes), e.g. one with perturbed dynamics. `safety`: a
     `armjax.deploy.SafetyConfig` that every command passes through.
     """
-    from armjax.evaluate import make_actor
-
     env = run.env if env is None else env
-    act = make_actor(run.trainer, run.space, env, run.params, run.obs_stats, deterministic)
+    act = make_actor(run.trainer, run.params, run.obs_stats, deterministic)
     if safety is not None:
-        from armjax.deploy import filtered_actor
-
         act = filtered_actor(env, act, safety)
     scenes = scene_set(env, episodes, seed)
     out = jax.jit(lambda s, k: play(env, act, s, k))(scenes, jax.random.PRNGKey(seed + 1))
@@ -151,44 +143,6 @@ NOMINAL: dict[str, Any] = {
 }
 
 
-def env_like(run: Any, **overrides: Any) -> Env:
+def env_like(run: Run, **overrides: Any) -> Env:
     """The run's own env (task, observation layout, backend) with `overrides`."""
-    from armjax import envs
-
-    opts = dict(run.config["env"])
-    name = opts.pop("name")
-    physics = run.config.get("physics", {"backend": "auto"})
-    return envs.make(
-        name, physics=physics["backend"], constraints=physics.get("constraints", False),
-        **{**opts, **overrides},
-    )
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m armjax.scenes", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--episodes", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=HELDOUT_SEED)
-    p.add_argument("--stochastic", action="store_true")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="env overrides (YAML values), e.g. mass_scale=[0.7,1.3] action_delay=[2,2]")
-    args = p.parse_args(argv)
-
-    import yaml
-
-    from armjax.run import load_run
-
-    overrides = {k: yaml.safe_load(v) for k, _, v in (item.partition("=") for item in args.set)}
-    # stdout carries the JSON alone: whatever the libraries print on the way
-    # goes to stderr
-    with contextlib.redirect_stdout(sys.stderr):
-        run = load_run(args.run_dir)
-        env = env_like(run, **overrides) if overrides else None
-        result = evaluate_run(run, args.episodes, args.seed, not args.stochastic, env)
-    print(json.dumps(result, indent=2))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return make_env(run.config, **overrides)

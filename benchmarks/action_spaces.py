@@ -79,7 +79,7 @@ def run_space(env, name: str, cfg: PPOConfig, seeds: int, episodes: int) -> tupl
     train_s = time.perf_counter() - t0 - compile_s
 
     def evaluate(params, obs_stats, key):
-        act = make_actor(trainer, space, env, params, obs_stats, deterministic=True)
+        act = make_actor(trainer, params, obs_stats, deterministic=True)
         return rollout_episodes(env, act, key, episodes)[0]["success"].mean()
 
     eval_keys = jax.random.split(jax.random.PRNGKey(10_000), seeds)

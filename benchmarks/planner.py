@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     env = envs.make("arm_reach_obstacles", physics="mujoco")
     config = planning.PlannerConfig() if args.margin is None else planning.PlannerConfig(margin=args.margin)
     held = scenes.scene_set(env, args.episodes)
-    horizon = env.config.episode_length
+    horizon = env.episode_length
     actions = np.zeros((args.episodes, horizon, env.action_size), np.float32)
     plans = []
     for i in tqdm(range(args.episodes), desc="plan", unit="scene"):

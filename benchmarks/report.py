@@ -249,7 +249,7 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
           "path_steps_median"]),
         ("safety", "Safety filter (held-out scenes)",
          "One obstacle policy with the deployment filter off and at several clearances "
-         "(`python -m armjax.deploy safety`).",
+         "(`python -m armjax deploy safety`).",
          ["filter", "success_rate", "collision_rate", "timeouts", "min_clearance_p5_m"]),
     ):
         found = {k: v for k, v in docs.items() if k.startswith(prefix)}

@@ -82,7 +82,7 @@ def main() -> None:
         runs.append((label, Path(path)))
 
     from armjax import scenes
-    from armjax.run import load_run
+    from armjax.artifacts import load_run
 
     rows = []
     for label, path in runs:

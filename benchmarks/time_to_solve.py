@@ -31,7 +31,7 @@ import jax
 from armjax import envs, spaces
 from armjax.evaluate import make_actor, rollout_episodes, summarize
 from armjax.ppo import PPOConfig, make_train
-from armjax.run import enable_compile_cache
+from armjax.runner import enable_compile_cache
 from benchmarks.common import print_table, write_results
 
 
@@ -46,7 +46,7 @@ def solve(env, cfg: PPOConfig, seed: int, chunk: int, trigger: float, target: fl
     compile_s = time.perf_counter() - t_start
 
     def evaluate(params, obs_stats, key):
-        act = make_actor(tr, space, env, params, obs_stats, deterministic=True)
+        act = make_actor(tr, params, obs_stats, deterministic=True)
         return rollout_episodes(env, act, key, episodes)[0]
 
     eval_fn = jax.jit(evaluate)

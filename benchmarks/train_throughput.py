@@ -23,7 +23,7 @@ import jax
 
 from armjax import envs, spaces
 from armjax.ppo import PPOConfig, make_train
-from armjax.run import enable_compile_cache
+from armjax.runner import enable_compile_cache
 from benchmarks.common import print_table, write_results
 from benchmarks.env_throughput import elapsed, env_runner, raw_batch_runner
 

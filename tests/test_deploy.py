@@ -10,7 +10,7 @@ import pytest
 from armjax import deploy, spaces
 from armjax.normalize import RunningStats
 from armjax.ppo import PPOConfig, make_train
-from armjax.run import Run
+from armjax.artifacts import Run
 
 
 def _run(env, space_name="continuous", activation="tanh", hidden=(32, 16), seed=0, head_scale=1.0):

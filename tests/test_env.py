@@ -114,7 +114,7 @@ def test_reward_terms_match_a_hand_computation(reach_env):
     applied = np.array([0.5, -1.0, 0.1, 0.0, 1.0, 0.0])  # clipped, NaN → 0
     np.testing.assert_allclose(out.info["prev_action"], applied)
     np.testing.assert_allclose(
-        out.physics.ctrl, np.clip(np.asarray(s.physics.ctrl) + applied * np.array(env._step_size), -3.05, 3.05), atol=1e-6
+        out.physics.ctrl, np.clip(np.asarray(s.physics.ctrl) + applied * np.array(env.step_size), -3.05, 3.05), atol=1e-6
     )
     d = np.linalg.norm(_ee_mujoco(env, out.physics.qpos) - np.asarray(s.info["target"]))
     u = (np.asarray(out.physics.qpos) + 3.05) / 6.1
@@ -281,7 +281,7 @@ def test_bad_actions_are_contained(reach_env):
     out = jax.jit(jax.vmap(env.step))(s, a)
     assert np.isfinite(np.asarray(out.obs)).all()
     np.testing.assert_array_equal(out.metrics["nan_actions"], [1, 1, 0, 0])
-    np.testing.assert_allclose(out.physics.ctrl[2] - s.physics.ctrl[2], env._step_size, atol=1e-6)
+    np.testing.assert_allclose(out.physics.ctrl[2] - s.physics.ctrl[2], env.step_size, atol=1e-6)
 
 
 def test_physics_divergence_resets_only_that_env(reach_env):

@@ -102,9 +102,9 @@ def test_host_call_matches_pure_callback(monkeypatch):
 
     env = envs.make("arm_reach", physics="mujoco")
     ph = env.physics
-    q = jnp.tile(env._home, (4, 1)) + jnp.linspace(-0.2, 0.2, 4)[:, None]
+    q = jnp.tile(env.scene.home, (4, 1)) + jnp.linspace(-0.2, 0.2, 4)[:, None]
     v = jnp.zeros((4, 6))
-    c = env._home + 0.3
+    c = env.scene.home + 0.3
     gains = {"actuator_gainprm": jnp.asarray(np.tile(ph.model.actuator_gainprm, (4, 1, 1)) * 0.9)}
 
     def run():

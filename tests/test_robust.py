@@ -84,7 +84,7 @@ def test_task_parameters_set_the_scene_and_survive_auto_reset(obstacle_env):
 
 
 def test_curriculum_state_is_checkpointed(tmp_path):
-    from armjax.run import build, compose
+    from armjax.config import build, compose
 
     cfg = compose(["env=arm_reach_obstacles", "curriculum=obstacles", "ppo.num_envs=16", "ppo.rollout_length=4",
                    "ppo.num_minibatches=1", "ppo.num_epochs=1", "ppo.hidden=[8]"])
@@ -223,7 +223,7 @@ def test_observation_noise_statistics():
     # the task is the same with or without noise: only what is seen differs
     np.testing.assert_array_equal(a.physics.qpos, b.physics.qpos)
     np.testing.assert_array_equal(a.info["target"], b.info["target"])
-    half = np.asarray((noisy._hi - noisy._lo) / 2)
+    half = np.asarray((noisy.joint_high - noisy.joint_low) / 2)
     dq = np.asarray(b.obs[:, :6] - a.obs[:, :6]) * half
     assert np.abs(dq.mean(0)).max() < 0.003
     np.testing.assert_allclose(dq.std(0), 0.02, rtol=0.06)
@@ -246,7 +246,7 @@ def test_action_noise_statistics():
     a = jnp.zeros((n, 6))
     noisy_ctrl = jax.jit(jax.vmap(env.step_episode))(s, a).physics.ctrl
     ctrl = jax.jit(jax.vmap(clean.step_episode))(s, a).physics.ctrl
-    applied = np.asarray(noisy_ctrl - ctrl) / np.asarray(env._step_size)
+    applied = np.asarray(noisy_ctrl - ctrl) / np.asarray(env.step_size)
     np.testing.assert_allclose(applied.std(0), 0.1, rtol=0.08)
     assert np.abs(applied.mean(0)).max() < 0.01
 
@@ -306,12 +306,14 @@ def test_play_reports_clearance(obstacle_env):
 
 def test_scenes_cli_stdout_is_the_json_alone(monkeypatch, capsys):
     """Libraries that print while loading (MJX reports its optional backends
-    on stdout) must not break `python -m armjax.scenes ... > result.json`."""
+    on stdout) must not break `python -m armjax scenes ... > result.json`."""
     import json
 
-    monkeypatch.setattr("armjax.run.load_run", lambda d: print("import chatter") or object())
+    monkeypatch.setattr("armjax.cli.scenes.load_run", lambda d: print("import chatter") or object())
     monkeypatch.setattr(scenes, "evaluate_run", lambda *a, **k: print("progress") or {"success_rate": 1.0})
-    assert scenes.main(["runs/x"]) == 0
+    from armjax.cli import scenes as scenes_cli
+
+    assert scenes_cli.main(["runs/x"]) == 0
     out, err = capsys.readouterr()
     assert json.loads(out) == {"success_rate": 1.0}
     assert "import chatter" in err and "progress" in err
@@ -322,7 +324,7 @@ def test_env_like_applies_the_evaluation_conditions():
     and turns on exactly the perturbations it names."""
     import types
 
-    from armjax.run import compose
+    from armjax.config import compose
 
     cfg = compose(["env=arm_reach_obstacles_robust", "physics=mujoco"])
     run = types.SimpleNamespace(config=cfg)
@@ -335,7 +337,7 @@ def test_env_like_applies_the_evaluation_conditions():
 
 
 def test_obstacle_preset_scales_with_the_backend():
-    from armjax.run import compose
+    from armjax.config import compose
 
     cpu = compose(["env=arm_reach_obstacles", "physics=mujoco"])
     mjx = compose(["env=arm_reach_obstacles", "physics=mjx"])
@@ -348,7 +350,8 @@ def test_obstacle_preset_scales_with_the_backend():
 
 # -------------------------------------------------------------- warm start
 def test_warm_start_embeds_a_reach_policy_into_the_obstacle_task(tmp_path):
-    from armjax.run import build, compose, warm_start
+    from armjax.artifacts import warm_start
+from armjax.config import build, compose
 
     small = ["ppo.num_envs=8", "ppo.rollout_length=4", "ppo.num_minibatches=1", "ppo.num_epochs=1", "ppo.hidden=[16]"]
     _, _, reach_tr = build(compose(["env=arm_reach", *small]))

@@ -218,7 +218,7 @@ def test_joint_and_bin_decoders(arm):
 
 def _ee_motion(arm, state, cmd):
     q = state.physics.ctrl
-    moved = q + jnp.asarray(cmd) * arm._step_size
+    moved = q + jnp.asarray(cmd) * arm.step_size
     return np.asarray(jax.vmap(arm.chain.ee_pos)(moved) - jax.vmap(arm.chain.ee_pos)(q))
 
 
@@ -304,10 +304,12 @@ class ToyReach(Env):
 
     def __init__(self):
         self.chain = _Chain()
-        self._step_size = jnp.full((6,), 0.05)
+        self.step_size = jnp.full((6,), 0.05)
 
     observation_size = 28
     action_size = 6
+    observation_layout = {"qpos": slice(0, 6), "qvel": slice(6, 12), "ee": slice(12, 15), "target": slice(15, 18),
+                          "to_target": slice(18, 21), "distance": slice(21, 22), "prev_action": slice(22, 28)}
 
     def _obs(self, q, target, prev):
         ee = self.chain.ee_pos(q)
@@ -328,7 +330,7 @@ class ToyReach(Env):
 
     def step_episode(self, state, action):
         action = jnp.clip(action, -1.0, 1.0)
-        q = state.physics.ctrl + action * self._step_size
+        q = state.physics.ctrl + action * self.step_size
         target = state.info["target"]
         dist = jnp.linalg.norm(target - self.chain.ee_pos(q))
         success = dist < 0.03

@@ -153,13 +153,13 @@ def test_evaluate_cli_and_video(reference_run, tmp_path):
 @SHARES_REFERENCE
 def test_evaluate_plays_both_modes_as_their_own_rollouts_would(reference_run):
     from armjax.evaluate import evaluate, make_actor, rollout_episodes, summarize
-    from armjax.run import load_run
+    from armjax.artifacts import load_run
 
     run = load_run(reference_run[0] / "full")
     key = jax.random.PRNGKey(7)
-    both = evaluate(run.env, run.space, run.trainer, run.params, run.obs_stats, key, 12)
+    both = evaluate(run.env, run.trainer, run.params, run.obs_stats, key, 12)
     for mode, det in (("deterministic", True), ("stochastic", False)):
-        act = make_actor(run.trainer, run.space, run.env, run.params, run.obs_stats, det)
+        act = make_actor(run.trainer, run.params, run.obs_stats, det)
         alone = summarize(jax.jit(lambda k: rollout_episodes(run.env, act, k, 12)[0])(key))
         assert both[mode] == pytest.approx(alone, rel=1e-5, abs=1e-6), mode
 
@@ -167,7 +167,7 @@ def test_evaluate_plays_both_modes_as_their_own_rollouts_would(reference_run):
 @pytest.mark.slow
 @SHARES_REFERENCE
 def test_deploy_cli_exports_a_checked_onnx_policy_and_compares_the_filter(reference_run, tmp_path, capsys):
-    from armjax import deploy
+    from armjax.cli import deploy
 
     run_dir = reference_run[0] / "full"
     assert deploy.main(["export", str(run_dir), "-o", str(tmp_path / "p.onnx"), "--check-episodes", "16"]) == 0

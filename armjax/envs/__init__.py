@@ -1,73 +1,54 @@
-"""Environment registry: `armjax.envs.make("arm_reach", **overrides)`."""
+"""Environment registry: `armjax.envs.make("arm_reach", **overrides)`.
+
+A task is a preset in `armjax/configs/env/<name>.yaml`: the changes it makes
+to its config dataclass's defaults (a preset may build on another through
+its `defaults` list, as in Hydra). `python train.py env=<name>` composes the
+same files, so the Python API and the command line build the same task.
+"""
 
 from __future__ import annotations
 
-import dataclasses
+from pathlib import Path
 from typing import Any, Callable
 
+import yaml
+
+from armjax import schema
 from armjax.envs.base import Env, PhysicsState, State
 from armjax.envs.reach import ArmReach, ReachConfig
 
-# name -> (config defaults, constructor)
-_REGISTRY: dict[str, tuple[Callable[[], Any], Callable[[Any], Env]]] = {
-    "arm_reach": (ReachConfig, ArmReach),
-    "arm_reach_obstacles": (
-        lambda: ReachConfig(min_obstacles=1, max_obstacles=3),
-        ArmReach,
-    ),
-    # the obstacle task with the sim-to-real gap on: randomized dynamics,
-    # 0-2 steps of action delay, action and observation noise; two stacked
-    # frames let the policy see where its delayed commands are going
-    "arm_reach_obstacles_robust": (
-        lambda: ReachConfig(
-            min_obstacles=1,
-            max_obstacles=3,
-            mass_scale=(0.8, 1.2),
-            damping_scale=(0.5, 2.0),
-            armature_scale=(0.5, 2.0),
-            gain_scale=(0.8, 1.2),
-            action_delay=(0, 2),
-            action_noise=0.05,
-            obs_noise={"qpos": 0.005, "qvel": 0.05, "target": 0.005, "obstacles": 0.005},
-            history=2,
-        ),
-        ArmReach,
-    ),
-}
+PRESET_DIR = Path(__file__).resolve().parents[1] / "configs" / "env"
+# task family -> (config dataclass, environment); every preset is a reach task
+FAMILIES: dict[str, tuple[type, Callable[[Any], Env]]] = {"reach": (ReachConfig, ArmReach)}
 
 
 def names() -> tuple[str, ...]:
-    return tuple(_REGISTRY)
+    """The registered tasks: one per preset file."""
+    return tuple(sorted(p.stem for p in PRESET_DIR.glob("*.yaml")))
 
 
-def default_config(name: str) -> Any:
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown environment {name!r}; registered: {', '.join(_REGISTRY)}")
-    return _REGISTRY[name][0]()
+def preset(name: str) -> dict:
+    """The changes preset `name` makes to the defaults, its `defaults` list resolved."""
+    path = PRESET_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise ValueError(f"unknown environment {name!r}; registered: {', '.join(names())}")
+    doc = yaml.safe_load(path.read_text()) or {}
+    base: dict = {}
+    for entry in doc.pop("defaults", []):
+        if entry != "_self_":
+            base = schema.merge(base, preset(entry))
+    return schema.merge(base, doc)
 
 
-def make_config(name: str, **overrides: Any) -> Any:
-    """The named environment's default config with `overrides` applied."""
-    config = default_config(name)
-    valid = {f.name for f in dataclasses.fields(config)}
-    bad = sorted(set(overrides) - valid)
-    if bad:
-        raise ValueError(
-            f"unknown option(s) {bad} for environment {name!r}; valid: {', '.join(sorted(valid))}"
-        )
-    for k, v in overrides.items():
-        default = getattr(config, k)
-        if isinstance(default, tuple) and isinstance(v, (list, tuple)):
-            overrides[k] = tuple(v)
-        elif k in ("reward_scales", "obs_noise"):
-            overrides[k] = {**default, **dict(v)}
-    return dataclasses.replace(config, **overrides)
+def make_config(name: str, **overrides: Any) -> ReachConfig:
+    """The named task's config with `overrides` over it (dict fields merge key by key)."""
+    options = schema.merge(preset(name), overrides)
+    return schema.build(FAMILIES["reach"][0], options, f"environment {name!r}")
 
 
 def make(name: str, **overrides: Any) -> Env:
     """Builds a registered environment, e.g. `make("arm_reach", physics="mjx")`."""
-    config = make_config(name, **overrides)
-    return _REGISTRY[name][1](config)
+    return FAMILIES["reach"][1](make_config(name, **overrides))
 
 
-__all__ = ["Env", "PhysicsState", "State", "ReachConfig", "ArmReach", "make", "make_config", "names", "default_config"]
+__all__ = ["ArmReach", "Env", "PhysicsState", "ReachConfig", "State", "make", "make_config", "names", "preset"]

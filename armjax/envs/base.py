@@ -43,7 +43,25 @@ class State:
 
 
 class Env(abc.ABC):
-    """An environment with automatic reset; subclasses write one episode's logic."""
+    """An environment with automatic reset; subclasses write one episode's logic.
+
+    Besides `reset`/`step`, what the layers above read (action spaces,
+    evaluation, deployment, planning), all public:
+
+    * `episode_length`: control steps before the time limit truncates;
+    * `observation_layout`: feature name -> slice of one observation frame;
+    * `step_size` (nu,): joint-target change (rad) per unit of action;
+    * `commanded(ctrl, action)`: the joint targets an action leads to;
+    * `collision_margin(qpos, obstacles)` and `clearance(qpos, obstacles)`:
+      how far (m) the arm clears what a collision counts, and the obstacles;
+    * `chain` (forward kinematics and Jacobians) and `model` (the MjModel);
+    * `obstacle_slots`: how many obstacles a scene may hold.
+    """
+
+    episode_length: int
+    observation_layout: dict[str, slice]
+    step_size: jax.Array
+    obstacle_slots: int = 0
 
     @property
     @abc.abstractmethod

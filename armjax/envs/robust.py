@@ -124,3 +124,19 @@ def push_history(history: jax.Array, frame: jax.Array) -> tuple[jax.Array, jax.A
     """(stacked observation, new history) with `frame` the newest of k frames."""
     obs = jnp.concatenate([frame, history.ravel()])
     return obs, jnp.concatenate([frame[None], history[:-1]])
+
+
+def noisy_inputs(
+    noise: dict[str, float], key: jax.Array, qpos: jax.Array, qvel: jax.Array, target: jax.Array,
+    obstacles: dict | None,
+) -> tuple[jax.Array, jax.Array, jax.Array, dict | None]:
+    """What a noisy sensor reports: joint angles, velocities, target and
+    obstacle positions, each with Gaussian noise of its own std."""
+    kq, kv, kt, ko = jax.random.split(key, 4)
+    qpos = qpos + noise["qpos"] * jax.random.normal(kq, qpos.shape)
+    qvel = qvel + noise["qvel"] * jax.random.normal(kv, qvel.shape)
+    target = target + noise["target"] * jax.random.normal(kt, target.shape)
+    if obstacles is not None:
+        shift = noise["obstacles"] * jax.random.normal(ko, obstacles["center"].shape)
+        obstacles = {**obstacles, "center": obstacles["center"] + shift}
+    return qpos, qvel, target, obstacles

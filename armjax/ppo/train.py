@@ -12,9 +12,7 @@
 
 from __future__ import annotations
 
-import dataclasses
-import math
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, Protocol
 
 import flax.linen as nn
 import jax
@@ -22,64 +20,13 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from armjax import curriculum as curriculum_lib
-from armjax.curriculum import CurriculumConfig, CurriculumState
+from armjax.curriculum import CurriculumState
 from armjax.envs.base import Env, State, switch_on_count, vector_step
 from armjax.normalize import RunningStats
 from armjax.ppo import losses
+from armjax.ppo.config import PPOConfig
 from armjax.ppo.networks import ActorCritic
 from armjax.spaces.base import ActionSpace
-
-RATIOS = ("joint", "per_head")
-
-
-@dataclasses.dataclass(frozen=True)
-class PPOConfig:
-    num_envs: int = 1024
-    rollout_length: int = 16
-    num_epochs: int = 4
-    num_minibatches: int = 8
-    learning_rate: float = 1e-3
-    anneal_lr: bool = False
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_eps: float = 0.2
-    value_clip_eps: float | None = None
-    value_coef: float = 0.5
-    entropy_coef: float = 0.0
-    max_grad_norm: float = 0.5
-    hidden: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    shared_trunk: bool = False
-    normalize_observations: bool = True
-    normalize_advantages: bool = True
-    reward_scaling: bool = False
-    bootstrap_truncation: bool = True
-    # fresh episodes are drawn for at most this fraction of envs per step;
-    # more at once (e.g. synchronized time limits) take the full path, which
-    # costs a reset of every env (a trained obstacle policy ends ~6% a step)
-    max_reset_fraction: float = 1 / 8
-    ratio: str = "joint"
-    total_env_steps: int = 2_000_000
-
-    def __post_init__(self):
-        if self.ratio not in RATIOS:
-            raise ValueError(f"ppo.ratio={self.ratio!r}; choose one of {RATIOS}")
-        batch = self.num_envs * self.rollout_length
-        if batch % self.num_minibatches:
-            raise ValueError(
-                f"num_envs × rollout_length = {batch} is not divisible by "
-                f"num_minibatches = {self.num_minibatches}"
-            )
-
-    @property
-    def steps_per_iteration(self) -> int:
-        return self.num_envs * self.rollout_length
-
-    @property
-    def num_iterations(self) -> int:
-        return max(1, math.ceil(self.total_env_steps / self.steps_per_iteration))
-
 
 @struct.dataclass
 class TrainState:
@@ -93,7 +40,8 @@ class TrainState:
     key: jax.Array
     iteration: jax.Array
     env_steps: jax.Array
-    # stage and rolling success of the curriculum (zeros without one)
+    # the task schedule's state (a curriculum's stage and rolling success;
+    # zeros without one)
     curriculum: CurriculumState
 
 
@@ -109,13 +57,22 @@ class Transition(NamedTuple):
     metrics: dict
 
 
+class TaskSchedule(Protocol):
+    """What `make_train` asks of a task schedule (a curriculum)."""
+
+    def task(self, state: CurriculumState, batch: int) -> dict[str, jax.Array]: ...
+
+    def update(self, state: CurriculumState, summary: dict[str, jax.Array]) -> tuple[CurriculumState, dict]: ...
+
+
 class Trainer(NamedTuple):
     config: PPOConfig
     network: nn.Module
     init: Callable[[jax.Array], TrainState]
     iterate: Callable[[TrainState, int], tuple[TrainState, dict]]
     train: Callable[[jax.Array], tuple[TrainState, dict]]
-    policy: Callable[..., jax.Array]
+    policy: Callable[..., Any]  # (params, obs_stats, obs, key=None) -> the space's actions
+    act: Callable[..., jax.Array]  # (params, obs_stats, obs, key=None, env_state=None) -> env commands
 
 
 def episode_summary(metrics: dict, axis_name: str | None = None) -> dict:
@@ -171,7 +128,7 @@ def make_train(
     space: ActionSpace,
     config: PPOConfig,
     axis_name: str | None = None,
-    curriculum: CurriculumConfig | None = None,
+    schedule: TaskSchedule | None = None,
 ) -> Trainer:
     """Builds the compiled PPO pieces for `env` with actions from `space`.
 
@@ -180,12 +137,11 @@ def make_train(
     environments with its own random draws; gradients, statistics, metrics
     and the curriculum's success rate are pooled across the axis, so the
     parameters stay identical on every replica.
-    With an enabled `curriculum`, episodes are drawn with the task parameters
-    of the current stage, which advances by rolling training success.
+    With a `schedule` (`armjax.curriculum.schedule`), episodes are drawn with
+    the task parameters it gives for its state, which it updates from each
+    iteration's episode summary.
     """
     c = config
-    cur = curriculum if curriculum is not None and curriculum.enabled else None
-    stages = curriculum_lib.stage_table(cur, env.default_task()) if cur is not None else None
     network = ActorCritic(
         policy_head=space.head(), hidden=c.hidden, activation=c.activation, shared=c.shared_trunk
     )
@@ -213,10 +169,10 @@ def make_train(
         k_net, k_env, k_run = jax.random.split(key, 3)
         params = network.init(k_net, jnp.zeros((1, env.observation_size)))
         env_keys = jax.random.split(own(k_env), c.num_envs)
-        if cur is None:
+        if schedule is None:
             env_state = v_reset(env_keys)
         else:
-            env_state = v_reset(env_keys, curriculum_lib.task_at(stages, 0, c.num_envs))
+            env_state = v_reset(env_keys, schedule.task(CurriculumState.zeros(), c.num_envs))
         return TrainState(
             params=params,
             opt_state=optimizer.init(params),
@@ -290,9 +246,9 @@ def make_train(
 
     def one_iteration(ts: TrainState, _):
         key, k_roll, k_perm = jax.random.split(ts.key, 3)
-        if cur is not None:
-            # episodes that start from here on are drawn at the current stage
-            task = curriculum_lib.task_at(stages, ts.curriculum.stage, c.num_envs)
+        if schedule is not None:
+            # episodes that start from here on are drawn with the schedule's task
+            task = schedule.task(ts.curriculum, c.num_envs)
             ts = ts.replace(env_state=ts.env_state.replace(info={**ts.env_state.info, "task": task}))
         env_state, running_return, traj, returns_seen, raw_obs = rollout(ts, own(k_roll))
 
@@ -344,10 +300,9 @@ def make_train(
         explained = 1.0 - jnp.var(returns - traj.value) / (var_returns + 1e-8)
         metrics = episode_summary(traj.metrics, axis_name)
         cur_state = ts.curriculum
-        if cur is not None:
-            metrics.update(curriculum_lib.metrics(cur_state))  # the stage this rollout ran at
-            # pooled (episode_summary): every replica advances together
-            cur_state = curriculum_lib.update(cur, cur_state, metrics["success_rate"], metrics["episodes"])
+        if schedule is not None:
+            cur_state, schedule_metrics = schedule.update(cur_state, metrics)
+            metrics.update(schedule_metrics)
         fit = {**{k: v.mean() for k, v in terms.items()}, "explained_variance": explained}
         metrics.update(fit if axis_name is None else jax.lax.pmean(fit, axis_name))
         metrics["learning_rate"] = (
@@ -376,8 +331,15 @@ def make_train(
         return iterate(init(key), c.num_iterations)
 
     def policy(params, obs_stats: RunningStats, obs: jax.Array, key: jax.Array | None = None):
-        """Actions for raw observations: the mode, or a sample when `key` is given."""
+        """The space's actions for raw observations: the mode, or a sample when `key` is given."""
         dist, _ = network.apply(params, normalize(obs_stats, obs))
         return space.mode(dist) if key is None else space.sample(dist, key)
 
-    return Trainer(config=c, network=network, init=init, iterate=iterate, train=train, policy=policy)
+    def act(params, obs_stats: RunningStats, obs: jax.Array, key: jax.Array | None = None,
+            env_state: State | None = None) -> jax.Array:
+        """What the environment takes, (N, nu) joint commands in [-1, 1], for
+        raw observations; `env_state` for spaces that decode from the arm's
+        pose (Cartesian steps, hybrids)."""
+        return space.decode(policy(params, obs_stats, obs, key), env, env_state)
+
+    return Trainer(config=c, network=network, init=init, iterate=iterate, train=train, policy=policy, act=act)

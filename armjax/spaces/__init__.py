@@ -54,7 +54,7 @@ def _multi(name: str) -> Callable[..., ActionSpace]:
     else:
 
         def build(env: Any, bins: int = 5, hidden: Sequence[int] = (32,)) -> ActionSpace:
-            return MultiDiscrete(name, env.action_size, bins=bins, hidden=hidden)
+            return MultiDiscrete(name, env.action_size, bins=bins, hidden=hidden, layout=env.observation_layout)
 
     return build
 

@@ -29,7 +29,7 @@ def cartesian_to_joint(env: Any, qpos: jax.Array, dx: jax.Array, damping: float)
     jjt = jac @ jnp.swapaxes(jac, -1, -2) + (damping**2) * jnp.eye(3, dtype=jac.dtype)
     y = jnp.linalg.solve(jjt, dx[..., None])
     dq = (jnp.swapaxes(jac, -1, -2) @ y)[..., 0]
-    cmd = dq / env._step_size
+    cmd = dq / env.step_size
     peak = jnp.max(jnp.abs(cmd), axis=-1, keepdims=True)
     return cmd / jnp.maximum(peak, 1.0)
 

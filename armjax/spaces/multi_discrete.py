@@ -35,9 +35,10 @@ from armjax.spaces.base import ActionSpace, Params
 _SMALL = nn.initializers.orthogonal(0.01)
 _HIDDEN = nn.initializers.orthogonal(np.sqrt(np.float32(2.0)))  # no device work at import
 
-# observation layout of arm_reach (see armjax/envs/reach.py::_observe)
-TASK_FEATURES = slice(12, 22)
-JOINT_ANGLE, JOINT_VELOCITY, PREV_ACTION = 0, 6, 22
+# what each joint's policy of `separate` sees: the task, by feature name in
+# the env's `observation_layout`, and its own joint's features
+TASK_FEATURES = ("ee", "target", "to_target", "distance")
+JOINT_FEATURES = ("qpos", "qvel", "prev_action")
 
 
 def bin_values(bins: int) -> jax.Array:
@@ -115,17 +116,16 @@ class SeparatePolicyHead(nn.Module):
     joints: int
     bins: int
     hidden: Sequence[int]
+    task: tuple[int, ...]  # observation indices of the task features
+    joint_start: tuple[int, ...]  # where each of JOINT_FEATURES starts
     # ActorCritic hands this head the (normalized) observation as well
     wants_obs: bool = True
 
     @nn.compact
     def __call__(self, features: jax.Array, obs: jax.Array) -> Params:
-        task = obs[..., TASK_FEATURES]
+        task = obs[..., jnp.asarray(self.task)]
         per_joint = [
-            jnp.concatenate(
-                [task, obs[..., JOINT_ANGLE + j, None], obs[..., JOINT_VELOCITY + j, None], obs[..., PREV_ACTION + j, None]],
-                axis=-1,
-            )
+            jnp.concatenate([task] + [obs[..., s + j, None] for s in self.joint_start], axis=-1)
             for j in range(self.joints)
         ]
         x = jnp.stack(per_joint, axis=-2)  # (..., nu, 13)
@@ -135,7 +135,8 @@ class SeparatePolicyHead(nn.Module):
 class MultiDiscrete(ActionSpace):
     """Actions (..., nu) of bin indices; one head (and one PPO ratio) per joint."""
 
-    def __init__(self, name: str, action_size: int, bins: int = 5, hidden: Sequence[int] = (32,)):
+    def __init__(self, name: str, action_size: int, bins: int = 5, hidden: Sequence[int] = (32,),
+                 layout: dict[str, slice] | None = None):
         if name not in ("multi_discrete", "different_encoders", "separate"):
             raise ValueError(f"unknown multi-discrete method {name!r}")
         check_bins(bins, name)
@@ -145,13 +146,19 @@ class MultiDiscrete(ActionSpace):
         self.hidden = tuple(hidden)
         self.num_heads = action_size
         self.values = bin_values(bins)
+        self.layout = layout
 
     def head(self) -> nn.Module:
         if self.name == "multi_discrete":
             return MultiHead(self.action_size, self.bins)
         if self.name == "different_encoders":
             return PerJointEncoderHead(self.action_size, self.bins, self.hidden)
-        return SeparatePolicyHead(self.action_size, self.bins, self.hidden)
+        if self.layout is None or not set(TASK_FEATURES + JOINT_FEATURES) <= set(self.layout):
+            raise ValueError(f"action_space={self.name!r} needs an observation layout with the features "
+                             f"{TASK_FEATURES + JOINT_FEATURES}; got {sorted(self.layout or {})}")
+        task = tuple(i for f in TASK_FEATURES for i in range(self.layout[f].start, self.layout[f].stop))
+        starts = tuple(self.layout[f].start for f in JOINT_FEATURES)
+        return SeparatePolicyHead(self.action_size, self.bins, self.hidden, task, starts)
 
     def sample(self, params: Params, key: jax.Array) -> jax.Array:
         return D.multi_categorical_sample(key, params["logits"])

@@ -1,27 +1,3 @@
-# Reach a random target within success_radius (armjax/envs/reach.py: ReachConfig)
+# Reach a random target within 2 cm: the ReachConfig defaults
+# (armjax/envs/reach/config.py). Trainer settings: experiment/arm_reach.yaml.
 name: arm_reach
-scene: scene_reach
-ctrl_dt: 0.02
-episode_length: 100
-success_radius: 0.02
-target_region: home
-target_range: 1.0
-min_target_height: 0.1
-init_noise: 0.1
-velocity_limits: [3.14, 3.14, 3.14, 2.6, 2.6, 2.6]
-velocity_obs_scale: 5.0
-joint_limit_fraction: 0.95
-table_height: 0.0
-table_collision: true
-reward_scales: {distance: -2.0, success: 10.0, collision: -5.0, action_rate: -0.1,
-  joint_limit: -0.5, collision_horizon: 0.0}
-min_obstacles: 0
-max_obstacles: 0
-obstacle_radius: [0.03, 0.06]
-obstacle_half_length: [0.04, 0.1]
-capsule_probability: 0.5
-obstacle_path_offset: 0.06
-obstacle_path_span: [0.3, 0.7]
-obstacle_margin: 0.03
-clearance_obs_scale: 0.2
-sample_candidates: 8

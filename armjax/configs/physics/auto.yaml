@@ -1,3 +1,2 @@
 # mujoco on a CPU, mjx on a GPU/TPU
 backend: auto
-constraints: false

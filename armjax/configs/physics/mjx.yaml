@@ -1,3 +1,2 @@
 # MuJoCo XLA, impl="jax", compiled with jit + vmap
 backend: mjx
-constraints: false

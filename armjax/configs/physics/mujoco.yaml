@@ -1,3 +1,2 @@
 # MuJoCo C (mujoco.batch.Batch on all cores) stepped from inside the compiled loop
 backend: mujoco
-constraints: false

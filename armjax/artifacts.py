@@ -1,0 +1,173 @@
+"""What a training run leaves on disk, and how to read it back.
+
+    runs/<name>/config.yaml  metrics.jsonl  tb/  checkpoints/  eval.json  summary.json  [video.mp4]
+
+`config.yaml` is the resolved config the run was built from, so `load_run`
+rebuilds the same environment, action space and trainer and restores the
+newest checkpoint into them. The host loop (`armjax.runner`) writes these
+files; evaluation, rendering, scene sets and deployment read them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import numpy as np
+import yaml
+
+from armjax import checkpoint
+from armjax.config import build
+from armjax.envs.base import Env
+from armjax.normalize import RunningStats
+from armjax.ppo import Trainer, TrainState
+from armjax.spaces.base import ActionSpace
+
+
+class Run(NamedTuple):
+    """A trained (or training) run: its config, task, policy and latest state."""
+
+    config: dict
+    env: Env
+    space: ActionSpace
+    trainer: Trainer
+    state: TrainState | None
+    params: Any
+    obs_stats: RunningStats
+    directory: Path | None
+
+
+def read_config(run_dir: Path) -> dict:
+    path = Path(run_dir) / "config.yaml"
+    if not path.exists():
+        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml)")
+    return yaml.safe_load(path.read_text())
+
+
+def write_config(run_dir: Path, cfg: dict) -> None:
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    (Path(run_dir) / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+
+
+def read_metrics(run_dir: Path) -> dict[str, np.ndarray]:
+    """A run's metrics.jsonl as columns: {"env_steps": array, "success_rate": array, ...}."""
+    rows = [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
+
+
+def load_run(run_dir: Path) -> Run:
+    """A finished or running run's environment, policy and latest checkpoint."""
+    run_dir = Path(run_dir)
+    cfg = read_config(run_dir)
+    env, space, trainer = build(cfg, devices=1)  # any device count's checkpoints fit one
+    template = jax.jit(trainer.init)(jax.random.PRNGKey(int(cfg["seed"])))
+    state = checkpoint.restore(checkpoint.manager(run_dir / "checkpoints"), template)
+    return Run(cfg, env, space, trainer, state, state.params, state.obs_stats, run_dir)
+
+
+class MetricsLog:
+    """metrics.jsonl (one line per PPO iteration) plus TensorBoard scalars."""
+
+    def __init__(self, directory: Path, resume_iteration: int | None = None):
+        self.path = directory / "metrics.jsonl"
+        if resume_iteration is not None and self.path.exists():
+            # lines past the checkpoint were lost with the killed run; drop them
+            keep = [
+                line
+                for line in self.path.read_text().splitlines()
+                if line.strip() and json.loads(line)["iteration"] <= resume_iteration
+            ]
+            self.path.write_text("".join(k + "\n" for k in keep))
+        self._file = self.path.open("a")
+        try:
+            from tensorboardX import SummaryWriter
+
+            self._tb = SummaryWriter(str(directory / "tb"))
+        except ImportError:  # pragma: no cover
+            self._tb = None
+
+    def write(self, rows: list[dict]) -> None:
+        for row in rows:
+            self._file.write(json.dumps(row) + "\n")
+            if self._tb is not None:
+                for k, v in row.items():
+                    if k not in ("iteration", "env_steps"):
+                        self._tb.add_scalar(k, v, int(row["env_steps"]))
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def warm_start(state: TrainState, source: Path) -> TrainState:
+    """`state` with the parameters and observation normalizer of run `source`.
+
+    Arrays of equal shape are copied. A source whose observation is a prefix
+    of this run's (a reach policy started on the obstacle task, whose first
+    28 features are the reach features) is embedded: the first layer's extra
+    input rows start at zero, so the warm-started policy first acts exactly
+    as the source did, and the normalizer keeps the source's statistics for
+    the shared features (unit variance for the new ones). Anything else of a
+    different shape is an error naming it.
+    """
+    if not (source / "checkpoints").exists():
+        raise FileNotFoundError(f"init_from={source}: no checkpoints there")
+    mngr = checkpoint.manager(source / "checkpoints")
+    restored = mngr.restore(mngr.latest_step(), args=checkpoint.ocp.args.StandardRestore())
+    from flax import serialization
+
+    def fit(path, want, have):
+        want_shape, have = np.shape(want), np.asarray(have)
+        if have.shape == want_shape:
+            return have.astype(np.asarray(want).dtype)
+        # an input layer's kernel (in, out): the source's inputs come first
+        if (have.ndim == 2 and len(want_shape) == 2 and have.shape[1] == want_shape[1]
+                and have.shape[0] < want_shape[0]):
+            out = np.zeros(want_shape, np.asarray(want).dtype)
+            out[: have.shape[0]] = have
+            return out
+        raise ValueError(
+            f"init_from={source}: parameter {jax.tree_util.keystr(path)} has shape {have.shape} "
+            f"there and {want_shape} here"
+        )
+
+    target = serialization.to_state_dict(jax.device_get(state.params))
+    source_params = restored["params"]
+    flat = jax.tree_util.tree_flatten_with_path(target)[0]
+    src = dict(jax.tree_util.tree_flatten_with_path(source_params)[0])
+    missing = [jax.tree_util.keystr(p) for p, _ in flat if p not in src]
+    if missing:
+        raise ValueError(f"init_from={source}: parameters {missing[:3]} missing there (another network?)")
+    leaves = [fit(p, x, src[p]) for p, x in flat]
+    params = serialization.from_state_dict(
+        state.params, jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(target), leaves)
+    )
+
+    stats = restored["obs_stats"]
+    mean, m2 = np.asarray(stats["mean"]), np.asarray(stats["m2"])
+    size = int(np.shape(state.obs_stats.mean)[0])
+    count = float(np.asarray(stats["count"]))
+    if mean.shape[0] > size:
+        raise ValueError(f"init_from={source}: observation size {mean.shape[0]} there, {size} here")
+    if mean.shape[0] < size:
+        # the new features' statistics are unknown; a capped count lets the
+        # running normalizer take them up within a few iterations
+        count = min(count, 1e5)
+        var = m2 / max(float(np.asarray(stats["count"])), 1.0)
+        full_var = np.ones(size, np.float32)
+        full_var[: mean.shape[0]] = var
+        full_mean = np.zeros(size, np.float32)
+        full_mean[: mean.shape[0]] = mean
+        mean, m2 = full_mean, full_var * count
+    obs_stats = state.obs_stats.replace(
+        count=jax.numpy.asarray(count, jax.numpy.float32),
+        mean=jax.numpy.asarray(mean, jax.numpy.float32),
+        m2=jax.numpy.asarray(m2, jax.numpy.float32),
+    )
+    return state.replace(params=params, obs_stats=obs_stats)
+
+

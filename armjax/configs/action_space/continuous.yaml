@@ -1,3 +1,0 @@
-name: continuous
-options:
-  init_log_std: 0.0

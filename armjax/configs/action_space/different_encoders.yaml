@@ -1,4 +1,0 @@
-name: different_encoders
-options:
-  bins: 5
-  hidden: [32]

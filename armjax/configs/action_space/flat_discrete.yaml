@@ -1,3 +1,0 @@
-name: flat_discrete
-options:
-  bins: 3

@@ -1,3 +1,0 @@
-name: multi_discrete
-options:
-  bins: 5

@@ -1,4 +1,0 @@
-name: separate
-options:
-  bins: 5
-  hidden: [32]

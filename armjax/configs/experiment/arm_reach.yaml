@@ -1,0 +1,3 @@
+# @package _global_
+# Trainer settings of arm_reach: the PPOConfig defaults (armjax/ppo/config.py),
+# which are chosen for wall-clock time to 98 % success on a 2-core CPU.

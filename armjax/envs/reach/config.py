@@ -1,0 +1,84 @@
+"""`ReachConfig`: every setting of the reach tasks and its one default.
+
+The named presets (`armjax/configs/env/*.yaml`) hold only what they change;
+`armjax.envs.make(name)` and `python train.py env=<name>` both read them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from armjax.envs.reach.rewards import DEFAULT_REWARD_SCALES
+
+TARGET_REGIONS = ("home", "full")
+# per-env task parameters a curriculum may set at reset (armjax/curriculum.py);
+# without them the config's values are used as Python constants
+TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_offset", "target_range")
+
+
+@dataclasses.dataclass(frozen=True)
+class ReachConfig:
+    name: str = "arm_reach"  # the preset this config was made from
+    scene: str = "scene_reach"
+    physics: str = "auto"  # mujoco | mjx | auto
+    constraints: bool = False  # MuJoCo's joint-limit solver (targets are clipped anyway)
+    ctrl_dt: float = 0.02
+    episode_length: int = 100
+    success_radius: float = 0.02
+    # targets: end-effector positions of joint configurations drawn within
+    # ±target_range rad of the home pose ("home"), or from the whole joint
+    # range ("full"), kept only if above min_target_height and table-clear
+    target_region: str = "home"
+    target_range: float = 1.0
+    min_target_height: float = 0.1
+    init_noise: float = 0.1  # start pose: home ± this, rad
+    velocity_limits: tuple[float, ...] = (3.14, 3.14, 3.14, 2.6, 2.6, 2.6)
+    velocity_obs_scale: float = 5.0  # observation: tanh(qvel / scale)
+    # m; > 0 adds tanh(end-effector→target / scale): the same vector at a
+    # centimetre scale, where the workspace-scaled one is nearly zero
+    target_fine_scale: float = 0.0
+    joint_limit_fraction: float = 0.95
+    table_height: float = 0.0
+    table_collision: bool = True
+    reward_scales: dict[str, float] = dataclasses.field(default_factory=lambda: dict(DEFAULT_REWARD_SCALES))
+    # obstacles: how many per episode (uniform in [min, max]), their sizes and
+    # how far from the straight start→target line they are placed
+    min_obstacles: int = 0
+    max_obstacles: int = 0
+    obstacle_radius: tuple[float, float] = (0.03, 0.06)
+    obstacle_half_length: tuple[float, float] = (0.04, 0.10)
+    capsule_probability: float = 0.5
+    obstacle_path_offset: float = 0.06
+    obstacle_path_span: tuple[float, float] = (0.3, 0.7)
+    obstacle_margin: float = 0.03  # free space kept around start and goal poses
+    clearance_obs_scale: float = 0.2  # observation: clip(clearance, 0, s) / s
+    # observe each link's clearance to its nearest obstacle (as above, scaled)
+    link_clearance_obs: bool = False
+    proximity_margin: float = 0.05  # m, for the "proximity" reward term
+    # m; closer than this to the target the proximity term fades linearly to zero
+    proximity_fade: float = 0.0
+    # candidates drawn per reset; the first valid one is used (≈77% of
+    # "home" targets are valid, so 8 candidates fail about once in 10^5)
+    sample_candidates: int = 8
+    obstacle_candidates: int = 16
+    # --- sim-to-real gap (armjax/envs/robust.py); all off by default, and off
+    # costs nothing: none of it is traced unless configured.
+    # per-episode multipliers drawn uniformly in [lo, hi] (null: not randomized)
+    mass_scale: tuple[float, float] | None = None  # link masses and inertias
+    damping_scale: tuple[float, float] | None = None  # joint damping
+    armature_scale: tuple[float, float] | None = None  # joint armature
+    gain_scale: tuple[float, float] | None = None  # servo stiffness kp
+    # the policy's action reaches the arm this many control steps late, drawn
+    # per episode uniformly from [lo, hi]
+    action_delay: tuple[int, int] = (0, 0)
+    action_noise: float = 0.0  # std of Gaussian noise on the applied action ([-1, 1] units)
+    # std of per-step Gaussian noise on what the policy observes: joint angles
+    # (rad), joint velocities (rad/s), target and obstacle positions (m)
+    obs_noise: dict[str, float] = dataclasses.field(
+        default_factory=lambda: {"qpos": 0.0, "qvel": 0.0, "target": 0.0, "obstacles": 0.0}
+    )
+    history: int = 1  # the observation stacks this many latest frames (newest first)
+
+    @property
+    def has_obstacles(self) -> bool:
+        return self.max_obstacles > 0

@@ -1,0 +1,64 @@
+"""`PPOConfig`: every PPO setting and its one default, named as in cleanrl.
+
+The defaults are the `arm_reach` recipe, chosen for wall-clock time to 98 %
+success on a 2-core CPU, where the PPO update, not the physics, sets the
+pace: 1024 envs × 16-step rollouts, 4 epochs × 8 minibatches, separate
+64-64 tanh trunks. Experiment presets (`armjax/configs/experiment`) change
+what a task needs. Pure Python, so the command line reads it before JAX loads.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+RATIOS = ("joint", "per_head")
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    num_envs: int = 1024
+    rollout_length: int = 16
+    num_epochs: int = 4
+    num_minibatches: int = 8
+    learning_rate: float = 1e-3
+    anneal_lr: bool = False
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    value_clip_eps: float | None = None
+    value_coef: float = 0.5
+    entropy_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    shared_trunk: bool = False
+    normalize_observations: bool = True
+    normalize_advantages: bool = True
+    reward_scaling: bool = False
+    bootstrap_truncation: bool = True
+    # fresh episodes are drawn for at most this fraction of envs per step;
+    # more at once (e.g. synchronized time limits) take the full path, which
+    # costs a reset of every env (a trained obstacle policy ends ~6% a step)
+    max_reset_fraction: float = 1 / 8
+    ratio: str = "joint"
+    # float: the command line writes it as 3e5; one default, read by `train.py` too
+    total_env_steps: float = 1.5e6
+
+    def __post_init__(self):
+        if self.ratio not in RATIOS:
+            raise ValueError(f"ppo.ratio={self.ratio!r}; choose one of {RATIOS}")
+        batch = self.num_envs * self.rollout_length
+        if batch % self.num_minibatches:
+            raise ValueError(
+                f"num_envs × rollout_length = {batch} is not divisible by "
+                f"num_minibatches = {self.num_minibatches}"
+            )
+
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.num_envs * self.rollout_length
+
+    @property
+    def num_iterations(self) -> int:
+        return max(1, math.ceil(self.total_env_steps / self.steps_per_iteration))
