@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 import yaml
+from flax import serialization
 
 from armjax import checkpoint
 from armjax.config import build
@@ -118,8 +119,6 @@ def warm_start(state: TrainState, source: Path) -> TrainState:
         raise FileNotFoundError(f"init_from={source}: no checkpoints there")
     mngr = checkpoint.manager(source / "checkpoints")
     restored = mngr.restore(mngr.latest_step(), args=checkpoint.ocp.args.StandardRestore())
-    from flax import serialization
-
     def fit(path, want, have):
         want_shape, have = np.shape(want), np.asarray(have)
         if have.shape == want_shape:

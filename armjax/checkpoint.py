@@ -16,6 +16,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 from flax import serialization
+from jax.experimental import multihost_utils
 
 
 class IncompatibleCheckpoint(ValueError):
@@ -40,8 +41,6 @@ def save(mngr: ocp.CheckpointManager, step: int, state: Any, wait: bool = True) 
     (the next `save` waits for it too).
     """
     if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
         state = multihost_utils.process_allgather(state, tiled=True)
     tree = serialization.to_state_dict(jax.tree.map(np.array, jax.device_get(state)))
     mngr.save(step, args=ocp.args.StandardSave(tree))

@@ -20,13 +20,15 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import typing
 from pathlib import Path
 from typing import Any
 
+from hydra import compose as hydra_compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from armjax import curriculum, envs, parallel, resolvers, schema, spaces  # noqa: F401 (resolvers: registers them)
+from armjax import curriculum, envs, parallel, physics, schema, spaces
 from armjax.curriculum import CurriculumConfig
 from armjax.envs.base import Env
 from armjax.envs.reach import ReachConfig
@@ -59,6 +61,18 @@ class DistributedConfig:
     coordinator_address: str | None = None  # host:port of process 0
     num_processes: int | None = None
     process_id: int | None = None
+
+
+def per_backend(backend: str, cpu_value: Any, accelerator_value: Any) -> Any:
+    """`${armjax.per_backend:${physics.backend},A,B}`: A where the physics is
+    MuJoCo C (the CPU path), B where it is MJX (`auto` on an accelerator).
+    An unknown backend gives A; `build` then names it."""
+    if backend == "auto":
+        backend = physics.resolve(backend)
+    return accelerator_value if backend == "mjx" else cpu_value
+
+
+OmegaConf.register_new_resolver("armjax.per_backend", per_backend, replace=True)
 
 
 def _env_node() -> ReachConfig:
@@ -124,13 +138,39 @@ def with_experiment(overrides: list[str]) -> list[str]:
     return list(overrides) + [f"experiment={task}"]
 
 
+def check_overrides(overrides: list[str]) -> None:
+    """One clear error for a `key=value` override whose key the schema lacks,
+    naming the valid keys at that level (Hydra's own message names none)."""
+    groups = {o.split("=", 1)[0]: o.split("=", 1)[1] for o in overrides if "=" in o and "." not in o.split("=")[0]}
+    for item in overrides:
+        key = item.split("=", 1)[0]
+        if "=" not in item or key[:1] in "+~" or key.startswith("hydra.") or "." not in key:
+            continue
+        node: Any = TrainConfig
+        path = key.split(".")
+        for depth, part in enumerate(path):
+            if path[:depth] == ["action_space", "options"]:
+                valid = spaces.options(groups.get("action_space", ActionSpaceConfig.name))
+                if part not in valid:
+                    raise ValueError(f"unknown option {key}; valid for action_space="
+                                     f"{groups.get('action_space', ActionSpaceConfig.name)}: {', '.join(valid) or '(none)'}")
+                break
+            if not dataclasses.is_dataclass(node):
+                break  # a dict-valued setting (reward_scales, obs_noise, options): its keys are checked later
+            fields = {f.name: f for f in dataclasses.fields(node)}
+            if part not in fields:
+                where = ".".join(path[:depth]) or "the top level"
+                raise ValueError(f"unknown option {key}; valid at {where}: {', '.join(fields)}")
+            hint = typing.get_type_hints(node)[part]
+            node = hint if dataclasses.is_dataclass(hint) else None
+
+
 def compose(overrides: list[str] | None = None) -> dict:
     """The config `python train.py <overrides>` would run, as a plain dict.
 
     For notebooks and scripts: `train(compose(["env=arm_reach", "seed=1"]))`.
     """
-    from hydra import compose as hydra_compose, initialize_config_dir
-
+    check_overrides(list(overrides or []))
     register()
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
         cfg = hydra_compose(config_name="config", overrides=with_experiment(list(overrides or [])))

@@ -25,6 +25,7 @@ from armjax import artifacts, checkpoint, parallel
 from armjax.config import build, plain
 from armjax.envs.base import Env
 from armjax.evaluate import evaluate, evaluation
+from armjax.render import render_policy_video
 from armjax.ppo import Trainer, TrainState
 from armjax.spaces.base import ActionSpace
 
@@ -216,8 +217,6 @@ def finish(s: Session) -> dict | None:
             (s.run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     s.times["eval_s"] = time.perf_counter() - t
     if s.cfg.get("video") and s.primary:
-        from armjax.render import render_policy_video
-
         run = artifacts.Run(s.cfg, s.env, s.space, s.trainer, s.state, *policy, s.run_dir)
         render_policy_video(run, s.run_dir / "video.mp4")
     return result

@@ -14,6 +14,7 @@ import jax
 
 from armjax.artifacts import load_run
 from armjax.evaluate import evaluate
+from armjax.render import render_policy_video
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m armjax evaluate", description=__doc__,
@@ -43,8 +44,6 @@ def main(argv: list[str] | None = None) -> int:
                       jax.random.PRNGKey(opts["seed"]), opts["episodes"])
     print(json.dumps(result, indent=2))
     if args.video:
-        from armjax.render import render_policy_video
-
         render_policy_video(run, args.video, episodes=args.video_episodes, seed=opts["seed"])
         print(f"wrote {args.video}")
     return 0

@@ -16,11 +16,10 @@ import hydra
 from omegaconf import DictConfig
 
 from armjax import config
+from armjax.runner import print_summary, train
 
 
 def _run(cfg: DictConfig) -> None:
-    from armjax.runner import print_summary, train
-
     try:
         summary = train(cfg)
     except (ValueError, FileNotFoundError, FileExistsError) as e:
@@ -32,6 +31,11 @@ def _run(cfg: DictConfig) -> None:
 def main(argv: list[str] | None = None) -> int:
     """`python train.py <overrides>`: Hydra reads sys.argv, with the task's experiment preset added."""
     args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        config.check_overrides(args)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     config.register()
     sys.argv = [sys.argv[0]] + config.with_experiment(args)
     hydra.main(config_path=str(config.CONFIG_DIR), config_name="config", version_base=None)(_run)()

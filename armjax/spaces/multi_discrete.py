@@ -31,6 +31,7 @@ import numpy as np
 
 from armjax.spaces import distributions as D
 from armjax.spaces.base import ActionSpace, Params
+from armjax.spaces.discrete import CategoricalHead
 
 _SMALL = nn.initializers.orthogonal(0.01)
 _HIDDEN = nn.initializers.orthogonal(np.sqrt(np.float32(2.0)))  # no device work at import
@@ -194,8 +195,6 @@ class FlatDiscrete(ActionSpace):
         self.radix = bins ** jnp.arange(action_size - 1, -1, -1)
 
     def head(self) -> nn.Module:
-        from armjax.spaces.discrete import CategoricalHead
-
         return CategoricalHead(self.num_actions)
 
     def sample(self, params: Params, key: jax.Array) -> jax.Array:

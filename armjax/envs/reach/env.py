@@ -22,6 +22,7 @@ from armjax.envs.base import Env, PhysicsState, State
 from armjax.envs.reach import observation, rewards
 from armjax.envs.reach.config import TARGET_REGIONS, TASK_KEYS, ReachConfig
 from armjax.envs.reach.scene import OBSTACLE_SLOTS, Scene
+from armjax.mjcf import load_model
 
 # episode metrics every step reports, besides one "reward/<term>" per term
 _METRICS = ("distance", "success", "collision", "episode_end", "episode_return", "episode_length",
@@ -55,8 +56,6 @@ class ArmReach(Env):
 
     def __init__(self, config: ReachConfig, model: mujoco.MjModel | None = None):
         if model is None:
-            from armjax.mjcf import load_model
-
             model = load_model(config.scene)
         self.config = config
         self.physics = physics_lib.make(config.physics, model, config.ctrl_dt, constraints=config.constraints)

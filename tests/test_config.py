@@ -1,0 +1,111 @@
+"""One source of truth: every task is the same config through the Python
+registry, the command line and Gymnasium; presets hold only schema keys;
+bad keys fail at once, naming the valid ones."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from pathlib import Path
+
+import pytest
+import yaml
+
+from armjax import envs
+from armjax.adapters import GYMNASIUM_IDS, gymnasium_id
+from armjax.config import CONFIG_DIR, PhysicsConfig, TrainConfig, build, compose, ppo_config
+from armjax.curriculum import CurriculumConfig
+from armjax.envs.reach import ReachConfig
+from armjax.ppo import PPOConfig
+
+GROUP_SCHEMA = {"env": ReachConfig, "ppo": PPOConfig, "curriculum": CurriculumConfig, "physics": PhysicsConfig,
+                "experiment": TrainConfig}
+
+
+@pytest.mark.parametrize("task", envs.names())
+def test_python_cli_and_gymnasium_build_the_same_task(task):
+    gymnasium = pytest.importorskip("gymnasium")
+    import armjax.adapters.gymnasium  # noqa: F401 (registers the ids)
+
+    python = envs.make(task, physics="mujoco").config
+    cli = build(compose([f"env={task}", "physics=mujoco"]), devices=1)[0].config
+    gym = gymnasium.make(gymnasium_id(task)).unwrapped.env.config
+    assert python == cli == gym
+    assert python.name == task
+
+
+def test_every_task_has_a_gymnasium_id_and_an_experiment():
+    assert sorted(GYMNASIUM_IDS.values()) == sorted(envs.names())
+    for task in envs.names():
+        assert (CONFIG_DIR / "experiment" / f"{task}.yaml").exists()
+
+
+def test_the_obstacle_task_is_the_trained_one():
+    """The definition the published obstacle figures come from."""
+    c = envs.make_config("arm_reach_obstacles")
+    assert (c.min_obstacles, c.max_obstacles, c.link_clearance_obs, c.proximity_fade) == (1, 3, True, 0.1)
+    assert c.reward_scales["collision"] == -50.0 and c.reward_scales["collision_horizon"] == 1.0
+    assert c.reward_scales["proximity"] == -0.5 and c.reward_scales["success"] == 10.0
+
+
+def test_env_picks_its_experiment_and_the_command_line_wins():
+    cfg = compose(["env=arm_reach_obstacles", "physics=mujoco"])
+    assert cfg["ppo"]["hidden"] == [128, 128] and cfg["ppo"]["anneal_lr"] is True
+    assert cfg["total_env_steps"] == 30e6 and len(cfg["curriculum"]["stages"]) == 3
+    cfg = compose(["env=arm_reach_obstacles", "physics=mujoco", "curriculum=none", "total_env_steps=1e5",
+                   "ppo=seed_recipe"])
+    assert cfg["curriculum"]["stages"] == [] and ppo_config(cfg).total_env_steps == 1e5
+    assert cfg["ppo"]["hidden"] == [256, 128]
+
+
+def test_defaults_live_in_the_dataclasses():
+    cfg = compose([])
+    assert ppo_config(cfg) == PPOConfig()
+    env = {k: v for k, v in cfg["env"].items() if k != "physics"}
+    assert envs.make_config(env.pop("name"), **env) == ReachConfig()
+
+
+def _check_keys(doc: dict, schema: type, where: str) -> list[str]:
+    bad = []
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    hints = typing.get_type_hints(schema)
+    for key, value in doc.items():
+        if key == "defaults":
+            continue
+        if key not in fields:
+            bad.append(f"{where}: {key}")
+        elif isinstance(value, dict) and dataclasses.is_dataclass(hints[key]):
+            bad += _check_keys(value, hints[key], f"{where}.{key}")
+    return bad
+
+
+@pytest.mark.parametrize("path", sorted(CONFIG_DIR.glob("*/*.yaml")), ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_every_yaml_key_exists_in_its_dataclass(path: Path):
+    doc = yaml.safe_load(path.read_text()) or {}
+    assert _check_keys(doc, GROUP_SCHEMA[path.parent.name], str(path.relative_to(CONFIG_DIR))) == []
+
+
+@pytest.mark.parametrize("override, named", [
+    ("ppo.learnin_rate=1", "learning_rate"),
+    ("env.succes_radius=0.1", "success_radius"),
+    ("totl_env_steps.x=1", "total_env_steps"),
+    ("action_space.options.bins=3", "init_log_std"),
+])
+def test_unknown_keys_fail_naming_the_valid_ones(override, named):
+    with pytest.raises(ValueError, match=f"unknown option .*{named}"):
+        compose([override])
+
+
+def test_unknown_python_options_fail_naming_the_valid_ones():
+    with pytest.raises(ValueError, match="valid: name, scene"):
+        envs.make_config("arm_reach", succes_radius=0.1)
+    with pytest.raises(ValueError, match="registered: arm_reach"):
+        envs.make("arm_reachh")
+
+
+def test_train_cli_rejects_an_unknown_key(capsys):
+    from armjax.cli import train
+
+    assert train.main(["ppo.hiden=[32]"]) == 2
+    err = capsys.readouterr().err
+    assert "ppo.hiden" in err and "hidden" in err
