@@ -130,9 +130,12 @@ def evaluation(env: Env, trainer: Trainer, episodes: int) -> Callable[..., dict[
         states = jax.tree.map(lambda x: jnp.concatenate([x, x]), scenes)
 
         def act(states: State, k: jax.Array) -> jax.Array:
-            half = [jax.tree.map(lambda x: x[h], states) for h in (slice(None, episodes), slice(episodes, None))]
-            return jnp.concatenate([trainer.act(params, obs_stats, half[0].obs, None, half[0]),
-                                    trainer.act(params, obs_stats, half[1].obs, k, half[1])])
+            # decoded as one batch: a batched solve (Cartesian spaces) of
+            # another size may round differently
+            raw = jax.tree.map(lambda a, b: jnp.concatenate([a, b]),
+                               trainer.policy(params, obs_stats, states.obs[:episodes]),
+                               trainer.policy(params, obs_stats, states.obs[episodes:], k))
+            return trainer.decode(raw, states)
 
         return rollout_episodes(env, act, k_act, 2 * episodes, states=states)[0]
 

@@ -29,9 +29,10 @@ def _quat_z_to(direction: np.ndarray) -> np.ndarray:
 class SceneRenderer:
     """Renders frames of the reach scene for given joint angles, target and obstacles."""
 
-    def __init__(self, model: mujoco.MjModel, slots: int, width: int = 480, height: int = 360,
-                 camera: str = "front"):
-        self.model, self.slots = model, slots
+    def __init__(self, model: mujoco.MjModel, width: int = 480, height: int = 360, camera: str = "front"):
+        self.model = model
+        # the scene's obstacle bodies: obstacle_0, obstacle_1, ...
+        self.slots = sum(model.body(i).name.startswith("obstacle_") for i in range(model.nbody))
         self.data = mujoco.MjData(model)
         self.renderer = mujoco.Renderer(model, height, width)
         self.camera = camera
@@ -72,7 +73,7 @@ def render_policy_video(run: Run, path: Path, episodes: int = 4, seed: int = 0, 
     out, trace = jax.jit(lambda k: rollout_episodes(env, act, k, episodes, record=True))(jax.random.PRNGKey(seed))
     trace = jax.device_get(trace)
     out = jax.device_get(out)
-    renderer = SceneRenderer(env.model, env.obstacle_slots)
+    renderer = SceneRenderer(env.model)
     frames = []
     for e in range(episodes):
         obstacles = None if trace["obstacles"] is None else {k: v[e] for k, v in trace["obstacles"].items()}

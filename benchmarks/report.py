@@ -257,6 +257,8 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
             lines += [f"## {title}", "", intro, ""]
         for name, doc in found.items():
             lines += [f"### {name}", "", machine_line(doc), ""] + table(doc["rows"], columns) + [""]
+    if (results / "choices.md").exists():  # hand-written: how the presets were chosen
+        lines += [(results / "choices.md").read_text().rstrip(), ""]
     if not docs:
         lines += ["No results files found.", ""]
     if skipped:

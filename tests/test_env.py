@@ -15,7 +15,8 @@ def _batch_reset(env, n, seed=0):
 
 
 def test_reset_and_step_shapes_and_dtypes(reach_env, obstacle_env):
-    for env, size in ((reach_env, 28), (obstacle_env, 28 + 28)):
+    # the obstacle task adds 8 features per obstacle slot, 4 more and one clearance per link capsule
+    for env, size in ((reach_env, 28), (obstacle_env, 28 + 28 + 6)):
         assert env.observation_size == size
         s = _batch_reset(env, 5)
         assert s.obs.shape == (5, size) and s.obs.dtype == jnp.float32
@@ -223,7 +224,7 @@ def test_collision_on_constructed_poses(obstacle_env):
     hit = _one_obstacle(center + normal * (r_link + 0.04 - 0.01), 0.04)
     out = step(s.replace(info={**s.info, "obstacles": hit}), jnp.zeros(6))
     assert float(out.metrics["collision"]) == 1.0 and float(out.done) == 1.0
-    assert float(out.metrics["reward/collision"]) == -5.0
+    assert float(out.metrics["reward/collision"]) == env.reward_scales["collision"]
 
     # 10 cm beside the forearm, clear of every link: no collision, and the
     # clearance equals a direct computation against all link capsules
@@ -299,7 +300,7 @@ def test_physics_divergence_resets_only_that_env(reach_env):
 def test_registry_errors_name_the_choices():
     with pytest.raises(ValueError, match=r"unknown environment 'arm_push'.*arm_reach.*arm_reach_obstacles"):
         envs.make("arm_push")
-    with pytest.raises(ValueError, match=r"unknown option\(s\) \['episode_len'\].*episode_length"):
+    with pytest.raises(ValueError, match=r"unknown .*option\(s\) \['episode_len'\].*episode_length"):
         envs.make("arm_reach", episode_len=10)
     with pytest.raises(ValueError, match="target_region='moon'"):
         envs.make("arm_reach", target_region="moon")

@@ -39,7 +39,7 @@ def test_committed_xml_is_reproduced() -> None:
 
 def test_cli_writes_same_xml(tmp_path: Path) -> None:
     out = tmp_path / "a.xml"
-    res = subprocess.run([sys.executable, "-m", "armjax.cli.mjcf", "convert", str(AUBO_URDF),
+    res = subprocess.run([sys.executable, "-m", "armjax", "mjcf", "convert", str(AUBO_URDF),
                           "-o", str(out)], cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert out.read_text() == (MJCF_DIR / "aubo_i5.xml").read_text()
@@ -301,7 +301,7 @@ def test_missing_file_raises(tmp_path: Path) -> None:
 
 def test_cli_bad_input_exits_2(tmp_path: Path) -> None:
     path = _write(tmp_path, "branch.urdf", BAD["branching"][0])
-    res = subprocess.run([sys.executable, "-m", "armjax.cli.mjcf", "convert", str(path)],
+    res = subprocess.run([sys.executable, "-m", "armjax", "mjcf", "convert", str(path)],
                          cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()

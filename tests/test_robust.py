@@ -351,7 +351,7 @@ def test_obstacle_preset_scales_with_the_backend():
 # -------------------------------------------------------------- warm start
 def test_warm_start_embeds_a_reach_policy_into_the_obstacle_task(tmp_path):
     from armjax.artifacts import warm_start
-from armjax.config import build, compose
+    from armjax.config import build, compose
 
     small = ["ppo.num_envs=8", "ppo.rollout_length=4", "ppo.num_minibatches=1", "ppo.num_epochs=1", "ppo.hidden=[16]"]
     _, _, reach_tr = build(compose(["env=arm_reach", *small]))

@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from benchmarks.common import cpu_model  # noqa: E402
+
 REFERENCE = ROOT / "tests" / "reference"
 RUNS = {
     "arm_reach": ["env=arm_reach", "total_env_steps=3e5", "seed=0"],
@@ -29,16 +31,6 @@ RUNS = {
     "h_ppo": ["action_space=h_ppo", "total_env_steps=2e5"],
 }
 TIMING = {"wall_s"}
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def run(name: str, scratch: Path) -> dict:
@@ -79,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
                 (ref / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in got["metrics"]))
                 (ref / "eval.json").write_text(json.dumps(got["eval"], indent=2) + "\n")
                 (ref / "command.json").write_text(json.dumps(
-                    {"overrides": RUNS[name], "cpu": cpu_name()}, indent=2) + "\n")
+                    {"overrides": RUNS[name], "cpu": cpu_model()}, indent=2) + "\n")
                 print(f"{name}: recorded {len(got['metrics'])} iterations")
                 continue
             want = {"metrics": [json.loads(x) for x in (ref / "metrics.jsonl").read_text().splitlines() if x],

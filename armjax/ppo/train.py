@@ -72,6 +72,7 @@ class Trainer(NamedTuple):
     iterate: Callable[[TrainState, int], tuple[TrainState, dict]]
     train: Callable[[jax.Array], tuple[TrainState, dict]]
     policy: Callable[..., Any]  # (params, obs_stats, obs, key=None) -> the space's actions
+    decode: Callable[..., jax.Array]  # (the space's actions, env_state=None) -> env commands
     act: Callable[..., jax.Array]  # (params, obs_stats, obs, key=None, env_state=None) -> env commands
 
 
@@ -158,6 +159,12 @@ def make_train(
     def v_step(states: State, actions: jax.Array) -> State:
         return vector_step(env, states, actions, max_resets)
 
+    def decode(action: Any, env_state: State | None = None) -> jax.Array:
+        """The space's actions as what the environment takes, (N, nu) joint
+        commands in [-1, 1]; `env_state` for spaces that decode from the
+        arm's pose (Cartesian steps, hybrids)."""
+        return space.decode(action, env, env_state)
+
     def normalize(stats: RunningStats, obs: jax.Array) -> jax.Array:
         return stats.normalize(obs) if c.normalize_observations else obs
 
@@ -196,7 +203,7 @@ def make_train(
             dist, value = network.apply(ts.params, obs)
             action = space.sample(dist, k)
             logp = space.log_prob(dist, action)
-            next_state = v_step(env_state, space.decode(action, env, env_state))
+            next_state = v_step(env_state, decode(action, env_state))
             if c.bootstrap_truncation:
                 final_value = values_where(
                     value_of, next_state.info["final_obs"], next_state.truncation > 0, max_resets
@@ -337,9 +344,8 @@ def make_train(
 
     def act(params, obs_stats: RunningStats, obs: jax.Array, key: jax.Array | None = None,
             env_state: State | None = None) -> jax.Array:
-        """What the environment takes, (N, nu) joint commands in [-1, 1], for
-        raw observations; `env_state` for spaces that decode from the arm's
-        pose (Cartesian steps, hybrids)."""
-        return space.decode(policy(params, obs_stats, obs, key), env, env_state)
+        """Joint commands for raw observations: `decode(policy(...))`."""
+        return decode(policy(params, obs_stats, obs, key), env_state)
 
-    return Trainer(config=c, network=network, init=init, iterate=iterate, train=train, policy=policy, act=act)
+    return Trainer(config=c, network=network, init=init, iterate=iterate, train=train, policy=policy,
+                   decode=decode, act=act)
