@@ -19,10 +19,7 @@ def main(argv: list[str] | None = None) -> int:
         given = f"unknown command {args[0]!r}; " if args and args[0] not in ("-h", "--help") else ""
         print(f"{given}usage: python -m armjax {{{','.join(COMMANDS)}}} [args]", file=sys.stderr)
         return 0 if args and args[0] in ("-h", "--help") else 2
-    command = importlib.import_module(f"armjax.cli.{args[0]}")
-    if args[0] == "train":
-        sys.argv = [f"python -m armjax train"] + args[1:]
-    return command.main(args[1:])
+    return importlib.import_module(f"armjax.cli.{args[0]}").main(args[1:])
 
 
 if __name__ == "__main__":

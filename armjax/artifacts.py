@@ -10,7 +10,11 @@ files; evaluation, rendering, scene sets and deployment read them.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
+import shutil
+import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -62,41 +66,63 @@ def load_run(run_dir: Path) -> Run:
     """A finished or running run's environment, policy and latest checkpoint."""
     run_dir = Path(run_dir)
     cfg = read_config(run_dir)
+    if not checkpoint.steps(run_dir / "checkpoints"):
+        raise FileNotFoundError(f"{run_dir} holds no checkpoint yet")
     env, space, trainer = build(cfg, devices=1)  # any device count's checkpoints fit one
     template = jax.jit(trainer.init)(jax.random.PRNGKey(int(cfg["seed"])))
-    state = checkpoint.restore(checkpoint.manager(run_dir / "checkpoints"), template)
+    with contextlib.closing(checkpoint.manager(run_dir / "checkpoints")) as mngr:
+        state, _, skipped = checkpoint.restore_valid(mngr, template)
+    report_skipped(skipped)
     return Run(cfg, env, space, trainer, state, state.params, state.obs_stats, run_dir)
 
 
+def report_skipped(skipped: list[tuple[int, str]]) -> None:
+    """One line per damaged checkpoint that a restore passed over."""
+    for step, why in skipped:
+        print(f"warning: checkpoint {step} skipped: {why}", file=sys.stderr)
+
+
 class MetricsLog:
-    """metrics.jsonl (one line per PPO iteration) plus TensorBoard scalars."""
+    """metrics.jsonl (one line per PPO iteration) plus TensorBoard scalars.
+
+    Opened for a resumed run at `resume_iteration`, both are cut back to it:
+    rows past it were lost with the killed run and will be trained again, so
+    a resumed run's logs equal an uninterrupted run's (TensorBoard's events
+    are written anew from the kept rows). Every write is flushed, so a killed
+    run loses no logged row.
+    """
 
     def __init__(self, directory: Path, resume_iteration: int | None = None):
         self.path = directory / "metrics.jsonl"
+        kept = []
         if resume_iteration is not None and self.path.exists():
-            # lines past the checkpoint were lost with the killed run; drop them
-            keep = [
-                line
-                for line in self.path.read_text().splitlines()
-                if line.strip() and json.loads(line)["iteration"] <= resume_iteration
-            ]
-            self.path.write_text("".join(k + "\n" for k in keep))
+            kept = [json.loads(line) for line in self.path.read_text().splitlines() if line.strip()]
+            kept = [r for r in kept if r["iteration"] <= resume_iteration]
+        self.path.write_text("".join(json.dumps(r) + "\n" for r in kept))
         self._file = self.path.open("a")
+        self._tb = None
         try:
             from tensorboardX import SummaryWriter
-
-            self._tb = SummaryWriter(str(directory / "tb"))
         except ImportError:  # pragma: no cover
-            self._tb = None
+            return
+        shutil.rmtree(directory / "tb", ignore_errors=True)
+        self._tb = SummaryWriter(str(directory / "tb"))
+        self._scalars(kept)
+
+    def _scalars(self, rows: list[dict]) -> None:
+        for row in rows:
+            for k, v in row.items():
+                # non-finite values stay in metrics.jsonl; TensorBoard would warn on each
+                if k not in ("iteration", "env_steps") and math.isfinite(v):
+                    self._tb.add_scalar(k, v, int(row["env_steps"]))
+        self._tb.flush()
 
     def write(self, rows: list[dict]) -> None:
         for row in rows:
             self._file.write(json.dumps(row) + "\n")
-            if self._tb is not None:
-                for k, v in row.items():
-                    if k not in ("iteration", "env_steps"):
-                        self._tb.add_scalar(k, v, int(row["env_steps"]))
         self._file.flush()
+        if self._tb is not None:
+            self._scalars(rows)
 
     def close(self) -> None:
         self._file.close()
@@ -104,69 +130,66 @@ class MetricsLog:
             self._tb.close()
 
 
-def warm_start(state: TrainState, source: Path) -> TrainState:
-    """`state` with the parameters and observation normalizer of run `source`.
+def _fit(name: str, want: Any, have: np.ndarray, source: Path) -> np.ndarray:
+    """A source parameter shaped like `want` (an array or ShapeDtypeStruct)."""
+    want_shape, have = tuple(np.shape(want)), np.asarray(have)
+    if have.shape == want_shape:
+        return have.astype(want.dtype)
+    # an input layer's kernel (in, out): the source's inputs come first
+    if have.ndim == 2 and len(want_shape) == 2 and have.shape[1] == want_shape[1] and have.shape[0] < want_shape[0]:
+        out = np.zeros(want_shape, want.dtype)
+        out[: have.shape[0]] = have
+        return out
+    raise ValueError(f"init_from={source}: parameter {name} has shape {have.shape} there and {want_shape} here")
 
-    Arrays of equal shape are copied. A source whose observation is a prefix
-    of this run's (a reach policy started on the obstacle task, whose first
-    28 features are the reach features) is embedded: the first layer's extra
-    input rows start at zero, so the warm-started policy first acts exactly
-    as the source did, and the normalizer keeps the source's statistics for
-    the shared features (unit variance for the new ones). Anything else of a
-    different shape is an error naming it.
-    """
-    if not (source / "checkpoints").exists():
-        raise FileNotFoundError(f"init_from={source}: no checkpoints there")
-    mngr = checkpoint.manager(source / "checkpoints")
-    restored = mngr.restore(mngr.latest_step(), args=checkpoint.ocp.args.StandardRestore())
-    def fit(path, want, have):
-        want_shape, have = np.shape(want), np.asarray(have)
-        if have.shape == want_shape:
-            return have.astype(np.asarray(want).dtype)
-        # an input layer's kernel (in, out): the source's inputs come first
-        if (have.ndim == 2 and len(want_shape) == 2 and have.shape[1] == want_shape[1]
-                and have.shape[0] < want_shape[0]):
-            out = np.zeros(want_shape, np.asarray(want).dtype)
-            out[: have.shape[0]] = have
-            return out
-        raise ValueError(
-            f"init_from={source}: parameter {jax.tree_util.keystr(path)} has shape {have.shape} "
-            f"there and {want_shape} here"
-        )
 
-    target = serialization.to_state_dict(jax.device_get(state.params))
-    source_params = restored["params"]
-    flat = jax.tree_util.tree_flatten_with_path(target)[0]
-    src = dict(jax.tree_util.tree_flatten_with_path(source_params)[0])
-    missing = [jax.tree_util.keystr(p) for p, _ in flat if p not in src]
-    if missing:
-        raise ValueError(f"init_from={source}: parameters {missing[:3]} missing there (another network?)")
-    leaves = [fit(p, x, src[p]) for p, x in flat]
-    params = serialization.from_state_dict(
-        state.params, jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(target), leaves)
-    )
-
-    stats = restored["obs_stats"]
+def _fit_stats(stats: dict, size: int, source: Path) -> RunningStats:
+    """The source's observation normalizer for an observation of `size`."""
     mean, m2 = np.asarray(stats["mean"]), np.asarray(stats["m2"])
-    size = int(np.shape(state.obs_stats.mean)[0])
     count = float(np.asarray(stats["count"]))
     if mean.shape[0] > size:
         raise ValueError(f"init_from={source}: observation size {mean.shape[0]} there, {size} here")
     if mean.shape[0] < size:
         # the new features' statistics are unknown; a capped count lets the
         # running normalizer take them up within a few iterations
+        var = m2 / max(count, 1.0)
         count = min(count, 1e5)
-        var = m2 / max(float(np.asarray(stats["count"])), 1.0)
         full_var = np.ones(size, np.float32)
         full_var[: mean.shape[0]] = var
         full_mean = np.zeros(size, np.float32)
         full_mean[: mean.shape[0]] = mean
         mean, m2 = full_mean, full_var * count
-    obs_stats = state.obs_stats.replace(
-        count=jax.numpy.asarray(count, jax.numpy.float32),
-        mean=jax.numpy.asarray(mean, jax.numpy.float32),
-        m2=jax.numpy.asarray(m2, jax.numpy.float32),
-    )
+    f32 = jax.numpy.float32
+    return RunningStats(count=jax.numpy.asarray(count, f32), mean=jax.numpy.asarray(mean, f32),
+                        m2=jax.numpy.asarray(m2, f32))
+
+
+def warm_start(state: TrainState, source: Path) -> TrainState:
+    """`state` with the parameters and observation normalizer of run `source`.
+
+    `state` may be the abstract state (`jax.ShapeDtypeStruct` leaves), so an
+    incompatible source is found before anything compiles. Arrays of equal
+    shape are copied. A source whose observation is a prefix of this run's
+    (a reach policy started on the obstacle task, whose first 28 features are
+    the reach features) is embedded: the first layer's extra input rows start
+    at zero, so the warm-started policy first acts exactly as the source did,
+    and the normalizer keeps the source's statistics for the shared features
+    (unit variance for the new ones). Anything else of a different shape is
+    an error naming it.
+    """
+    source = Path(source)
+    if not (source / "checkpoints").exists():
+        raise FileNotFoundError(f"init_from={source}: no checkpoints there")
+    with contextlib.closing(checkpoint.manager(source / "checkpoints")) as mngr:
+        restored = mngr.restore(mngr.latest_step(), args=checkpoint.ocp.args.StandardRestore())
+    target = serialization.to_state_dict(state.params)
+    flat = jax.tree_util.tree_flatten_with_path(target)[0]
+    src = dict(jax.tree_util.tree_flatten_with_path(restored["params"])[0])
+    missing = [jax.tree_util.keystr(p) for p, _ in flat if p not in src]
+    if missing:
+        raise ValueError(f"init_from={source}: parameters {missing[:3]} missing there (another network?)")
+    leaves = [_fit(jax.tree_util.keystr(p), x, src[p], source) for p, x in flat]
+    params = serialization.from_state_dict(
+        state.params, jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(target), leaves))
+    obs_stats = _fit_stats(restored["obs_stats"], int(np.shape(state.obs_stats.mean)[0]), source)
     return state.replace(params=params, obs_stats=obs_stats)
-
-

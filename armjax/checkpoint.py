@@ -43,6 +43,7 @@ import logging
 import os
 import sys
 import threading
+import time
 import weakref
 from pathlib import Path
 from typing import Any, Iterator
@@ -63,6 +64,14 @@ class IncompatibleCheckpoint(ValueError):
 
 class CorruptCheckpoint(ValueError):
     """A checkpoint that cannot be read, fails its checksum or holds non-finite values."""
+
+
+def steps(directory: Path) -> list[int]:
+    """The complete steps in a checkpoint directory, oldest first, without
+    creating anything (Orbax renames a step's directory to its number only
+    once its write is complete)."""
+    d = Path(directory)
+    return sorted(int(p.name) for p in d.iterdir() if p.name.isdigit()) if d.is_dir() else []
 
 
 def manager(directory: Path, max_to_keep: int = 3) -> ocp.CheckpointManager:
@@ -191,9 +200,18 @@ def _quiet() -> Iterator[None]:
         lg.disabled = True
     threading.excepthook = lambda args: None
     sys.unraisablehook = lambda unraisable: None
+    # tensorstore's callbacks print "Event loop is closed" tracebacks straight
+    # to file descriptor 2 when a damaged read is cancelled
+    sys.stderr.flush()
+    saved_fd = os.dup(2)
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), 2)
     try:
         yield
     finally:
+        sys.stderr.flush()
+        os.dup2(saved_fd, 2)
+        os.close(saved_fd)
         for lg, disabled in before:
             lg.disabled = disabled
         threading.excepthook, sys.unraisablehook = hooks
@@ -228,6 +246,7 @@ def _load(mngr: ocp.CheckpointManager, step: int, template: Any) -> Any:
             raw = mngr.restore(step, args=ocp.args.StandardRestore())
         except Exception as e:  # noqa: BLE001 - anything Orbax raises on damaged files
             gc.collect()  # what the failed read left (event loops, futures) goes quietly now
+            time.sleep(0.5)  # and the reads it cancelled report (to fd 2) while it is still silenced
             raise CorruptCheckpoint(f"unreadable ({_one_line(e)})") from e
     want = _describe(serialization.to_state_dict(jax.device_get(template)))
     have = _describe(raw)

@@ -20,13 +20,17 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import sys
 import typing
 from pathlib import Path
 from typing import Any
 
+import yaml
 from hydra import compose as hydra_compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
+from hydra.errors import ConfigCompositionException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ValidationError
 
 from armjax import curriculum, envs, parallel, physics, schema, spaces
 from armjax.curriculum import CurriculumConfig
@@ -144,6 +148,8 @@ def check_overrides(overrides: list[str]) -> None:
     groups = {o.split("=", 1)[0]: o.split("=", 1)[1] for o in overrides if "=" in o and "." not in o.split("=")[0]}
     for item in overrides:
         key = item.split("=", 1)[0]
+        if key == "ppo.total_env_steps":
+            raise ValueError(f"{item}: the run's length is set as total_env_steps=...")
         if "=" not in item or key[:1] in "+~" or key.startswith("hydra.") or "." not in key:
             continue
         node: Any = TrainConfig
@@ -170,13 +176,123 @@ def compose(overrides: list[str] | None = None) -> dict:
 
     For notebooks and scripts: `train(compose(["env=arm_reach", "seed=1"]))`.
     """
-    check_overrides(list(overrides or []))
+    overrides = list(overrides or [])
+    if any(o.startswith("resume=") and o != "resume=null" for o in overrides):
+        return resume_config(overrides)
+    check_overrides(overrides)
     register()
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
-        cfg = hydra_compose(config_name="config", overrides=with_experiment(list(overrides or [])))
+    try:
+        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
+            cfg = hydra_compose(config_name="config", overrides=with_experiment(overrides))
+    except MissingConfigException as e:
+        raise ValueError(_missing_option(e)) from None
+    except ConfigCompositionException as e:
+        raise ValueError(_bad_value(e)) from None
     cfg = plain(cfg)
     cfg.pop("hydra", None)
+    cfg["ppo"].pop("total_env_steps", None)  # the top-level key is the one name of this setting
+    validate(cfg)
     return cfg
+
+
+# what a continuation may change: how long it trains, how it reports, where it runs
+RESUME_KEYS = ("total_env_steps", "eval_episodes", "eval_seed", "checkpoint_every", "progress", "video",
+               "compile_cache", "devices")
+
+
+def _parse(key: str, text: str) -> Any:
+    """An override's value as the schema's type for top-level `key`."""
+    value = yaml.safe_load(text)
+    kind = typing.get_type_hints(TrainConfig).get(key)
+    if kind in (float, int) and isinstance(value, str):
+        try:
+            value = float(value) if kind is float else int(value)
+        except ValueError:
+            raise ValueError(f"{key}={text}: must be {'a number' if kind is float else 'an integer'}") from None
+    return float(value) if kind is float and isinstance(value, int) else value
+
+
+def _flat(cfg: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in cfg.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+def resume_config(overrides: list[str]) -> dict:
+    """The saved config of `resume=<run dir>` with the continuation settings
+    of `overrides` applied (`RESUME_KEYS`); any other setting that differs from
+    the run's is an error naming it: the saved config defines the run."""
+    run_dir = next(o.split("=", 1)[1] for o in overrides if o.startswith("resume="))
+    path = Path(run_dir) / "config.yaml"
+    if not path.exists():
+        raise FileNotFoundError(f"resume={run_dir}: no config.yaml there (not a run directory)")
+    saved = yaml.safe_load(path.read_text())
+    flat, changes, differ = _flat(saved), {}, []
+    for item in overrides:
+        key, _, text = item.lstrip("+").partition("=")
+        if key == "resume":
+            continue
+        if key in RESUME_KEYS:
+            changes[key] = _parse(key, text)
+        elif key not in flat or flat[key] != yaml.safe_load(text):
+            differ.append(f"{key} (run: {flat.get(key, 'unset')!r}, given: {text})")
+    if differ:
+        raise ValueError(f"resume={run_dir}: the saved config.yaml defines the run, so these cannot change: "
+                         f"{'; '.join(differ)}. A continuation may set {', '.join(RESUME_KEYS)}; "
+                         "for other settings start a new run with init_from=" + run_dir)
+    cfg = {**saved, **changes, "resume": run_dir}
+    validate(cfg)
+    changed = [f"{k} {saved.get(k)!r} -> {v!r}" for k, v in changes.items() if saved.get(k) != v]
+    if changed:
+        print(f"resume={run_dir}: " + ", ".join(changed), file=sys.stderr)
+    return cfg
+
+
+def _missing_option(e: MissingConfigException) -> str:
+    """Hydra's "Could not find 'env/foo'" as one line naming the valid choices."""
+    group, _, name = (e.missing_cfg_file or "").partition("/")
+    options = sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
+    if group == "action_space":
+        options = list(spaces.SPACES)
+    return f"{group}={name}: no such preset; choose one of {', '.join(options)}"
+
+
+def _bad_value(e: ConfigCompositionException) -> str:
+    """An override the schema's types reject, as `key=value: must be ...`."""
+    cause = e.__cause__
+    if isinstance(cause, ValidationError):
+        key = cause.full_key
+        kind = {"Integer": "an integer", "Float": "a number", "Boolean": "true or false"}
+        wanted = next((v for k, v in kind.items() if k in str(cause)), "of the schema's type")
+        value = next((o.split("=", 1)[1] for o in str(e).split() if o.startswith(f"{key}=")), None)
+        return f"{key}={value if value is not None else '?'}: must be {wanted}"
+    return str(e).splitlines()[0]
+
+
+# the allowed values of the run's own settings (armjax.schema.check)
+RUN_LIMITS = {"seed": ">= 0", "total_env_steps": "> 0", "chunk_iterations": ">= 1", "checkpoint_every": ">= 1",
+              "eval_episodes": ">= 0", "eval_seed": ">= 0"}
+
+
+def validate(cfg: dict) -> None:
+    """Every setting of a composed config checked against its type and range
+    before anything is compiled or written; raises ValueError naming the
+    key, the value and what is allowed."""
+    scalars = {f.name: cfg[f.name] for f in dataclasses.fields(TrainConfig)
+               if f.name in cfg and not isinstance(cfg[f.name], dict)}
+    schema.check(TrainConfig(**scalars), RUN_LIMITS, "")
+    ppo_config(cfg)
+    envs.make_config(cfg["env"]["name"], **{k: v for k, v in cfg["env"].items() if k != "name"})
+    curriculum.make_config(cfg.get("curriculum"))
+    space = cfg.get("action_space") or {}
+    valid = spaces.options(space.get("name", ActionSpaceConfig.name))
+    bad = sorted(set(space.get("options") or {}) - set(valid))
+    if bad:
+        raise ValueError(f"action_space.options {bad} do not apply to {space.get('name')}; valid: {', '.join(valid)}")
+    devices = cfg.get("devices", "all")
+    if devices != "all" and (isinstance(devices, bool) or not isinstance(devices, int) or devices < 1):
+        raise ValueError(f"devices={devices!r}: choose 'all' or a count >= 1")
 
 
 def plain(cfg: Any) -> dict:
@@ -187,7 +303,7 @@ def plain(cfg: Any) -> dict:
 
 
 def ppo_config(cfg: dict) -> PPOConfig:
-    opts = {**cfg["ppo"], "total_env_steps": float(cfg["total_env_steps"])}
+    opts = {**cfg["ppo"], "total_env_steps": cfg["total_env_steps"]}
     return schema.build(PPOConfig, opts, "ppo")
 
 

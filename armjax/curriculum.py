@@ -35,10 +35,7 @@ class CurriculumConfig:
     min_iterations: int = 10
 
     def __post_init__(self):
-        if not 0.0 < self.threshold <= 1.0:
-            raise ValueError(f"curriculum.threshold={self.threshold}: need 0 < threshold <= 1")
-        if self.window < 1 or self.min_iterations < 0:
-            raise ValueError("curriculum.window must be >= 1 and min_iterations >= 0")
+        schema.check(self, {"threshold": "(0, 1]", "window": ">= 1", "min_iterations": ">= 0"}, "curriculum.")
 
     @property
     def enabled(self) -> bool:

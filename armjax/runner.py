@@ -3,7 +3,10 @@
 Everything here sits outside the compiled core. It calls the jitted
 `trainer.iterate(state, chunk)` repeatedly and does the I/O between calls:
 metrics to JSONL and TensorBoard, a progress bar, Orbax checkpoints, and the
-final evaluation, into a run directory (`armjax.artifacts`).
+final evaluation, into a run directory (`armjax.artifacts`). Nothing is
+written before the config is valid and the programs compiled; a new run
+that fails to start leaves no directory behind. Ctrl-C checkpoints and
+stops; a diverged run stops at its last good checkpoint.
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ import datetime
 import json
 import math
 import os
+import shutil
+import sys
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -22,12 +27,29 @@ import jax
 import numpy as np
 
 from armjax import artifacts, checkpoint, parallel
-from armjax.config import build, plain
+from armjax.config import build, plain, ppo_config, validate
 from armjax.envs.base import Env
 from armjax.evaluate import evaluate, evaluation
-from armjax.render import render_policy_video
 from armjax.ppo import Trainer, TrainState
+from armjax.render import render_policy_video
 from armjax.spaces.base import ActionSpace
+
+# a run stops when an iteration's loss, gradient norm or parameters are not
+# finite, or when more than this fraction of its actions were NaN/inf for
+# this many iterations in a row
+NAN_ACTION_FRACTION, NAN_ACTION_ITERATIONS = 0.01, 3
+
+
+class Diverged(RuntimeError):
+    """Training produced non-finite numbers; the message names the last good checkpoint."""
+
+
+class Interrupted(Exception):
+    """Ctrl-C: the run was checkpointed and stopped; the message says how to continue."""
+
+
+class Finished(Exception):
+    """`resume=` of a run that has already trained to its end; the message says how to extend it."""
 
 
 def enable_compile_cache(path: str | None) -> None:
@@ -42,13 +64,14 @@ def enable_compile_cache(path: str | None) -> None:
 
 @dataclasses.dataclass
 class Session:
-    """A run being trained: what `prepare` and `compile` set up for `loop`."""
+    """A run being trained: what `prepare` and `compile_programs` set up for `loop`."""
 
     cfg: dict
     run_dir: Path
     resume: bool
     primary: bool  # the process that writes files other than checkpoints
     t_start: float
+    created: bool = False  # this start made the run directory (removed if the start fails)
     env: Env | None = None
     space: ActionSpace | None = None
     trainer: Trainer | None = None
@@ -56,68 +79,84 @@ class Session:
     total_iters: int = 1
     ckpt_every: int = 1
     state: TrainState | None = None
+    warm: TrainState | None = None  # init_from's parameters, checked before compiling
     iterate: Callable | None = None
     evaluate_program: Future | None = None
     pool: ThreadPoolExecutor | None = None
     times: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
+def _schedule(cfg: dict) -> tuple[int, int, int]:
+    """(iterations per compiled call, iterations in all, checkpoint interval)."""
+    pc = ppo_config(cfg)
+    chunk = max(1, min(int(cfg["chunk_iterations"]), pc.num_iterations))
+    total = math.ceil(pc.num_iterations / chunk) * chunk
+    return chunk, total, max(chunk, math.ceil(int(cfg["checkpoint_every"]) / chunk) * chunk)
+
+
 def prepare(cfg: Any) -> Session:
-    """The run directory and its config: a new run's, or the saved one of `resume=`."""
+    """The run's validated config and directory (nothing is written yet): a
+    new run's, or `resume=`'s saved config with its continuation settings."""
     t_start = time.perf_counter()
     # first: resolving the rest of the config already starts JAX's backend
     parallel.initialize_distributed(plain(cfg.get("distributed") or {}))
     cfg = plain(cfg)
+    validate(cfg)
     # with several processes (hosts) every one runs this function; the
     # first alone writes files other than checkpoints (Orbax coordinates those)
     primary = jax.process_index() == 0
     if cfg.get("resume"):
-        run_dir = Path(cfg["resume"])
-        if not (run_dir / "config.yaml").exists():
-            raise FileNotFoundError(f"resume={run_dir}: no config.yaml there (not a run directory)")
-        # the saved config defines the run, so a resumed run is the same run
-        return Session(artifacts.read_config(run_dir), run_dir, True, primary, t_start)
+        s = Session(cfg, Path(cfg["resume"]), True, primary, t_start)
+        s.chunk, s.total_iters, s.ckpt_every = _schedule(cfg)
+        done = checkpoint.steps(s.run_dir / "checkpoints")
+        at = done[-1] if done else 0
+        if at >= s.total_iters:
+            raise Finished(f"{s.run_dir} has finished: {at} iterations of {cfg['total_env_steps']:.4g} env "
+                           f"steps. To train on, resume with more steps: python train.py resume={s.run_dir} "
+                           f"total_env_steps=<more than {cfg['total_env_steps']:.4g}>")
+        # an extended run may resume between chunks: whole chunks must end at the end
+        s.chunk = max(k for k in range(1, s.chunk + 1) if (s.total_iters - at) % k == 0)
+        s.ckpt_every = max(s.chunk, math.ceil(int(cfg["checkpoint_every"]) / s.chunk) * s.chunk)
+        return s
     if jax.process_count() > 1 and not cfg.get("run_name"):
         raise ValueError("run_name=null with several processes: name the run, so that every process "
                          "writes to the same run directory")
+    if cfg.get("init_from") and not (Path(cfg["init_from"]) / "checkpoints").exists():
+        raise FileNotFoundError(f"init_from={cfg['init_from']}: no checkpoints there")
     name = cfg.get("run_name") or f"{cfg['env']['name']}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
     run_dir = Path(cfg["runs_dir"]) / name
     if (run_dir / "checkpoints").exists():
         raise FileExistsError(f"{run_dir} already holds a run; use resume={run_dir} or another run_name")
-    cfg["run_name"] = name
-    if primary:
-        artifacts.write_config(run_dir, cfg)
-    return Session(cfg, run_dir, False, primary, t_start)
+    s = Session({**cfg, "run_name": name}, run_dir, False, primary, t_start)
+    s.chunk, s.total_iters, s.ckpt_every = _schedule(cfg)
+    return s
 
 
 def compile_programs(s: Session) -> None:
     """Builds the trainer and compiles its programs side by side, from the
     state's shapes alone: training here, init and then the final evaluation
     on a worker (on an accelerator the evaluation's compile may run on into
-    training, whose host cores are idle)."""
+    training, whose host cores are idle). `init_from` is checked first."""
     cfg = s.cfg
     enable_compile_cache(cfg.get("compile_cache"))
     s.env, s.space, s.trainer = build(cfg)
-    pc = s.trainer.config
-    s.chunk = max(1, min(int(cfg["chunk_iterations"]), pc.num_iterations))
-    s.total_iters = math.ceil(pc.num_iterations / s.chunk) * s.chunk
-    s.ckpt_every = max(s.chunk, math.ceil(int(cfg["checkpoint_every"]) / s.chunk) * s.chunk)
     key = jax.random.PRNGKey(int(cfg["seed"]))
     traced_init = jax.jit(s.trainer.init).trace(key)
     shapes = traced_init.out_info
-    pool = ThreadPoolExecutor(1)
-    init = pool.submit(lambda: jax.block_until_ready(traced_init.lower().compile()(key)))
+    if cfg.get("init_from") and not s.resume:
+        s.warm = artifacts.warm_start(shapes, Path(cfg["init_from"]))
+    s.pool = ThreadPoolExecutor(1)
+    init = s.pool.submit(lambda: jax.block_until_ready(traced_init.lower().compile()(key)))
     episodes = int(cfg["eval_episodes"])  # 0 skips the final evaluation (and its compile)
     if episodes > 0:
         # the evaluation runs on one device, from host copies of the (replicated) policy
         policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
         program = jax.jit(evaluation(s.env, s.trainer, episodes))
-        s.evaluate_program = pool.submit(lambda: program.lower(*policy, _eval_key(cfg)).compile())
+        s.evaluate_program = s.pool.submit(lambda: program.lower(*policy, _eval_key(cfg)).compile())
     t0 = time.perf_counter()
     s.iterate = jax.jit(s.trainer.iterate, static_argnums=1, donate_argnums=0).lower(shapes, s.chunk).compile()
     s.times["compile_s"] = time.perf_counter() - t0
     s.state = init.result()
-    s.pool = pool
 
 
 def _eval_key(cfg: dict) -> jax.Array:
@@ -125,20 +164,36 @@ def _eval_key(cfg: dict) -> jax.Array:
 
 
 def restore(s: Session, mngr: Any) -> int | None:
-    """The state from the run's newest checkpoint (resume) or another run's
-    policy (`init_from`); the iteration resumed at, if any."""
-    if s.resume and mngr.latest_step() is not None:
-        s.state = parallel.place_like(checkpoint.restore(mngr, s.state), s.state)
+    """The state from the run's newest intact checkpoint (resume) or another
+    run's policy (`init_from`); the iteration the logs continue from, if resumed."""
+    if s.resume:
+        if not checkpoint.steps(s.run_dir / "checkpoints"):
+            return 0  # killed before its first checkpoint: it starts again
+        state, _, skipped = checkpoint.restore_valid(mngr, s.state)
+        artifacts.report_skipped(skipped)
+        s.state = parallel.place_like(state, s.state)
         return int(s.state.iteration)
-    if s.cfg.get("init_from"):
-        s.state = parallel.place_like(artifacts.warm_start(s.state, Path(s.cfg["init_from"])), s.state)
+    if s.warm is not None:
+        s.state = parallel.place_like(s.state.replace(params=s.warm.params, obs_stats=s.warm.obs_stats), s.state)
     return None
 
 
-def _rows(metrics: dict, start_iteration: int, since: float) -> list[dict]:
-    """One row per iteration; wall_s is the time from `since` to when they are done."""
+def start(s: Session) -> tuple[Any, int | None]:
+    """The run directory, its config and the restored state: (manager, resumed at)."""
+    if s.primary:
+        s.created = not s.run_dir.exists()
+        artifacts.write_config(s.run_dir, s.cfg)
+    mngr = checkpoint.manager(s.run_dir / "checkpoints")
+    try:
+        return mngr, restore(s, mngr)
+    except BaseException:
+        mngr.close()
+        raise
+
+
+def _rows(metrics: dict, start_iteration: int, wall: float) -> list[dict]:
+    """One row per iteration; `wall` is when the chunk was done, since the loop began."""
     m = {k: np.asarray(v) for k, v in jax.device_get(metrics).items()}
-    wall = time.perf_counter() - since
     return [{"iteration": start_iteration + i + 1, "wall_s": round(wall, 3), **{k: float(v[i]) for k, v in m.items()}}
             for i in range(len(m["env_steps"]))]
 
@@ -147,7 +202,7 @@ class Progress:
     """The progress bar (tqdm) and the metrics log, fed one chunk's rows at a time."""
 
     def __init__(self, s: Session, log: artifacts.MetricsLog | None, start_iter: int):
-        self.log, self.last, self.t_flush = log, {}, time.perf_counter()
+        self.log, self.last, self.t_last = log, {}, 0.0
         self.steps = s.trainer.config.steps_per_iteration
         self.bar = None
         if s.primary and s.cfg.get("progress", True):
@@ -157,15 +212,18 @@ class Progress:
                             unit_scale=True, dynamic_ncols=True, desc="train", smoothing=0.3)
 
     def write(self, rows: list[dict]) -> None:
+        """Logs a chunk's rows; each gets the chunk's env steps per second of wall-clock."""
+        wall = rows[-1]["wall_s"]
+        sps = len(rows) * self.steps / max(wall - self.t_last, 1e-9)
+        self.t_last = wall
+        rows = [{**r, "env_steps_per_s": round(sps)} for r in rows]
         if self.log is not None:
             self.log.write(rows)
         self.last = rows[-1]
         if self.bar is not None:
-            t = time.perf_counter()
             self.bar.update(len(rows) * self.steps)
-            self.bar.set_postfix(sps=f"{len(rows) * self.steps / (t - self.t_flush):,.0f}",
-                                 ret=f"{self.last['episode_return']:.2f}", succ=f"{self.last['success_rate']:.3f}")
-            self.t_flush = t
+            self.bar.set_postfix(sps=f"{sps:,.0f}", ret=f"{self.last['episode_return']:.2f}",
+                                 succ=f"{self.last['success_rate']:.3f}")
 
     def close(self) -> None:
         if self.bar is not None:
@@ -174,37 +232,98 @@ class Progress:
             self.log.close()
 
 
+class Guard:
+    """Finds the first sign of divergence in logged rows: a non-finite loss,
+    gradient norm or parameter, or sustained NaN/inf actions."""
+
+    WATCHED = ("policy_loss", "value_loss", "grad_norm")
+
+    def __init__(self, steps_per_iteration: int):
+        self.steps, self.nan_streak = steps_per_iteration, 0
+
+    def check(self, rows: list[dict]) -> str | None:
+        for r in rows:
+            bad = [k for k in self.WATCHED if k in r and not math.isfinite(r[k])]
+            if r.get("nonfinite_params", 0) > 0:
+                bad.append(f"{int(r['nonfinite_params'])} parameters")
+            if bad:
+                return f"iteration {r['iteration']}: non-finite {', '.join(bad)}"
+            self.nan_streak = self.nan_streak + 1 if r["nan_actions"] > NAN_ACTION_FRACTION * self.steps else 0
+            if self.nan_streak >= NAN_ACTION_ITERATIONS:
+                return (f"iteration {r['iteration']}: NaN/inf actions in more than {NAN_ACTION_FRACTION:.0%} of the "
+                        f"steps for {NAN_ACTION_ITERATIONS} iterations")
+        return None
+
+
+def _ready(tree: Any) -> bool:
+    return all(x.is_ready() for x in jax.tree.leaves(tree) if isinstance(x, jax.Array))
+
+
 def loop(s: Session, mngr: Any, progress: Progress) -> int:
-    """Trains to the end in chunks, checkpointing every `ckpt_every` iterations; the last iteration."""
-    it = int(s.state.iteration)
-    pending = None  # (metrics, first iteration) of the last chunk, not yet logged
-    t_loop, checkpoint_s = time.perf_counter(), 0.0
+    """Trains to the end in chunks, checkpointing every `ckpt_every` iterations; the last iteration.
 
-    def flush() -> None:
-        # called once the next chunk is dispatched: fetching waits for this
-        # chunk, and writing its rows (tens of ms) no longer stalls the device
-        nonlocal pending
-        progress.write(_rows(*pending, since=t_loop + checkpoint_s))
-        pending = None
+    A chunk's rows are logged once the next chunk is dispatched (fetching
+    them waits for the device, and writing them no longer stalls it), stamped
+    with the time the chunk was first seen done, checkpoints included. Rows reach the log before a
+    checkpoint of their iterations does, and are checked for divergence
+    before it: a diverged state is never checkpointed.
+    """
+    guard = Guard(s.trainer.config.steps_per_iteration)
+    it = first = int(s.state.iteration)
+    t_loop, queue = time.perf_counter(), []  # unlogged chunks: (metrics, first iteration, time seen done)
+    s.times["checkpoint_s"] = 0.0
 
-    while it < s.total_iters:
-        s.state, metrics = s.iterate(s.state)
-        if pending is not None:
-            flush()
-        pending = (metrics, it)
-        it += s.chunk
-        if it % s.ckpt_every == 0 or it >= s.total_iters:
-            # a checkpoint's rows are on disk before it is, so a resumed
-            # metrics.jsonl has every iteration up to the checkpoint
-            flush()
-            t = time.perf_counter()
-            checkpoint.save(mngr, it, s.state, wait=False)
-            checkpoint_s += time.perf_counter() - t
-    s.times["train_s"] = time.perf_counter() - t_loop - checkpoint_s
-    s.times["checkpoint_s"] = checkpoint_s
+    def flush(keep: int = 0) -> None:
+        while len(queue) > keep:
+            metrics, first, done_at = queue[0]
+            jax.block_until_ready(metrics)
+            rows = _rows(metrics, first, (done_at or time.perf_counter()) - t_loop)
+            queue.pop(0)
+            progress.write(rows)
+            problem = guard.check(rows)
+            if problem is not None:
+                raise Diverged(_diverged_message(s, mngr, problem))
+
+    try:
+        while it < s.total_iters:
+            s.state, metrics = s.iterate(s.state)
+            # a host backend may have run the whole chunk inside the call
+            queue.append((metrics, it, time.perf_counter() if _ready(metrics) else None))
+            it += s.chunk
+            flush(keep=1)
+            if (it - first) % s.ckpt_every == 0 or it >= s.total_iters:
+                flush()
+                t = time.perf_counter()
+                checkpoint.save(mngr, it, s.state, wait=False)
+                s.times["checkpoint_s"] += time.perf_counter() - t
+    except KeyboardInterrupt:
+        _interrupted(s, mngr, flush)
+    s.times["train_s"] = time.perf_counter() - t_loop - s.times["checkpoint_s"]
     return it
 
 
+def _interrupted(s: Session, mngr: Any, flush: Callable[[], None]) -> None:
+    """Ctrl-C: every finished chunk logged, the state checkpointed, one line.
+
+    Rows past the checkpoint (when the interrupt came inside the call that
+    held the state) are cut from the log again on resume."""
+    flush()
+    if not any(isinstance(x, jax.Array) and x.is_deleted() for x in jax.tree.leaves(s.state)):
+        it = int(s.state.iteration)
+        if it not in mngr.all_steps():
+            checkpoint.save(mngr, it, s.state, wait=True)
+    checkpoint.wait(mngr)
+    raise Interrupted(f"interrupted: the last checkpoint is iteration {mngr.latest_step()} in {s.run_dir}; "
+                      f"continue with python train.py resume={s.run_dir}") from None
+
+
+def _diverged_message(s: Session, mngr: Any, problem: str) -> str:
+    checkpoint.wait(mngr)
+    last = mngr.latest_step()
+    where = (f"the last good checkpoint is {s.run_dir / 'checkpoints' / str(last)} (iteration {last}); continue "
+             f"from it with a lower learning rate: python train.py env={s.cfg['env']['name']} "
+             f"init_from={s.run_dir} ppo.learning_rate=<lower>") if last is not None else "no checkpoint was written"
+    return f"training diverged at {problem}; {where}"
 def finish(s: Session) -> dict | None:
     """The final evaluation (eval.json) and video of the trained policy."""
     t = time.perf_counter()
@@ -216,28 +335,40 @@ def finish(s: Session) -> dict | None:
         if s.primary:
             (s.run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     s.times["eval_s"] = time.perf_counter() - t
+    t = time.perf_counter()
     if s.cfg.get("video") and s.primary:
         run = artifacts.Run(s.cfg, s.env, s.space, s.trainer, s.state, *policy, s.run_dir)
         render_policy_video(run, s.run_dir / "video.mp4")
+    s.times["video_s"] = time.perf_counter() - t
     return result
 
 
 def train(cfg: Any) -> dict:
-    """Runs (or resumes) a training run; returns its summary."""
+    """Runs (or resumes) a training run; returns its summary.
+
+    Raises `Finished` for a run already trained to its end, `Interrupted`
+    after Ctrl-C (checkpointed) and `Diverged` when training went non-finite.
+    """
     s = prepare(cfg)
-    compile_programs(s)
-    mngr = checkpoint.manager(s.run_dir / "checkpoints")
-    resumed_at = restore(s, mngr)
+    try:
+        compile_programs(s)
+        mngr, resumed_at = start(s)
+    except BaseException:
+        if s.created:  # a new run that never started leaves nothing behind
+            shutil.rmtree(s.run_dir, ignore_errors=True)
+        if s.pool is not None:
+            s.pool.shutdown(wait=False, cancel_futures=True)
+        raise
     s.times["setup_s"] = time.perf_counter() - s.t_start
     start_iter = int(s.state.iteration)
-    log = artifacts.MetricsLog(s.run_dir, resumed_at) if s.primary else None
-    progress = Progress(s, log, start_iter)
+    progress = Progress(s, artifacts.MetricsLog(s.run_dir, resumed_at) if s.primary else None, start_iter)
     try:
         it = loop(s, mngr, progress)
     finally:
         progress.close()
         t = time.perf_counter()
-        mngr.wait_until_finished()
+        checkpoint.wait(mngr)
+        mngr.close()
         s.times["checkpoint_s"] = s.times.get("checkpoint_s", 0.0) + time.perf_counter() - t
         s.pool.shutdown(wait=False, cancel_futures=True)
     result = finish(s)
@@ -260,9 +391,8 @@ def _summary(s: Session, it: int, start_iter: int, resumed_at: int | None, last:
         "env_steps": int(s.state.env_steps),
         # setup: config, model, env, network init and the compiles (wall);
         # compile: the training program's, which overlaps the rest of setup
-        **{k: round(t[k], 2) for k in ("setup_s", "compile_s", "train_s", "checkpoint_s")},
+        **{k: round(t[k], 2) for k in ("setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s", "video_s")},
         "env_steps_per_s": round((it - start_iter) * pc.steps_per_iteration / max(t["train_s"], 1e-9)),
-        "eval_s": round(t["eval_s"], 2),
         "total_s": round(time.perf_counter() - s.t_start, 2),
         "resumed_at_iteration": resumed_at,
         "final_training_success": last.get("success_rate"),
@@ -277,7 +407,8 @@ def print_summary(s: dict) -> None:
         f"env steps     {s['env_steps']:,} in {s['iterations']} iterations"
         + (f" (resumed at {s['resumed_at_iteration']})" if s["resumed_at_iteration"] is not None else ""),
         f"time          setup {s['setup_s']:.1f} s (compile {s['compile_s']:.1f} s)   train {s['train_s']:.1f} s   "
-        f"checkpoints {s['checkpoint_s']:.1f} s   eval {s['eval_s']:.1f} s   (total {s['total_s']:.1f} s)",
+        f"checkpoints {s['checkpoint_s']:.1f} s   eval {s['eval_s']:.1f} s"
+        + (f"   video {s['video_s']:.1f} s" if s.get("video_s") else "") + f"   (total {s['total_s']:.1f} s)",
         f"throughput    {s['env_steps_per_s']:,} env steps/s (rollout + update)",
     ]
     if s["eval"] is None:

@@ -13,6 +13,8 @@ Pure Python: the lowest layer, imported by everything that reads settings.
 from __future__ import annotations
 
 import dataclasses
+import math
+import types
 import typing
 from typing import Any, TypeVar
 
@@ -83,3 +85,53 @@ def as_dict(config: Any) -> dict:
         return x
 
     return {f.name: plain(getattr(config, f.name)) for f in dataclasses.fields(config)}
+
+
+def _kind(hint: Any) -> type | None:
+    """The scalar type a field's hint asks for (int, float, bool, str), if any."""
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and len(args) == 1:
+        hint = args[0]
+    return hint if hint in (int, float, bool, str) else None
+
+
+def _type_error(value: Any, kind: type) -> str | None:
+    if kind is bool:
+        return None if isinstance(value, bool) else "must be true or false"
+    if kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+        return None if ok else "must be an integer"
+    if kind is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        return None if ok else "must be a number"
+    return None if isinstance(value, str) else "must be a string"
+
+
+def _range_error(value: float, rule: str) -> str | None:
+    """`rule`: "> 0", ">= 1", "[0, 1]", "(0, 1]", ... (finite is implied for numbers)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"must be finite, {rule}"
+    if rule[0] in "[(":
+        lo, hi = (float(x) for x in rule[1:-1].split(","))
+        ok = (lo <= value if rule[0] == "[" else lo < value) and (value <= hi if rule[-1] == "]" else value < hi)
+    else:
+        op, bound = rule.split()
+        ok = {">": value > float(bound), ">=": value >= float(bound), "<": value < float(bound),
+              "<=": value <= float(bound)}[op]
+    return None if ok else f"must be {rule}"
+
+
+def check(config: Any, limits: dict[str, str], prefix: str) -> None:
+    """One clear error for the first field of `config` of the wrong type or
+    outside its rule in `limits`: `"ppo.num_envs=0: must be >= 1"`."""
+    hints = typing.get_type_hints(type(config))
+    for f in dataclasses.fields(config):
+        value, kind = getattr(config, f.name), _kind(hints[f.name])
+        # None: unset optional; "${...}": an interpolation the config schema resolves later
+        if value is None or kind is None or (isinstance(value, str) and value.startswith("${")):
+            continue
+        problem = _type_error(value, kind)
+        if problem is None and f.name in limits:
+            problem = _range_error(value, limits[f.name])
+        if problem is not None:
+            raise ValueError(f"{prefix}{f.name}={value!r}: {problem}")

@@ -1,7 +1,8 @@
-"""The headline task: `python train.py env=arm_reach_obstacles`, timed whole, then its held-out scenes.
+"""A shipped command, `python train.py env=<task>`, timed whole, then its held-out scenes.
 
-    python benchmarks/obstacles.py                        # shipped command, seed 0, this machine
+    python benchmarks/obstacles.py                        # env=arm_reach_obstacles, seed 0, this machine
     python benchmarks/obstacles.py --seeds 5 6 7
+    python benchmarks/obstacles.py --env arm_reach --seeds 0 1 2
     python benchmarks/obstacles.py --seeds 0 -- total_env_steps=2e5   # extra overrides (a smoke run)
 
 Each seed runs the shipped command in a fresh process (as a user would: Python
@@ -9,9 +10,11 @@ start-up, imports, Hydra, the compiles, training, checkpoints and the run's own
 final evaluation all count; `compile_cache=null`, so no earlier run's
 compiles help), and its wall-clock time is taken from outside. The trained
 policy then plays the fixed held-out scene set (`armjax.scenes`, 1000 scenes
-with 1-3 obstacles, drawn from a seed training never uses) deterministically.
-Goals (issue 7): success ≥ 98 %, collisions ≤ 1 %, whole command ≤ 15 min on
-a CPU and ≤ 2 min on one GPU. The printed table and the JSON give each seed's
+drawn from a seed training never uses; with 1-3 obstacles for the obstacle
+tasks) deterministically. Goals: success ≥ 98 %, collisions ≤ 1 %, whole
+command (arm_reach_obstacles) ≤ 15 min on a CPU and ≤ 2 min on one GPU,
+(arm_reach) ≤ 1 min on a CPU. The printed table and the JSON (named
+`obstacles-*` for arm_reach_obstacles, else `<task>-*`) give each seed's
 figures and the medians.
 """
 
@@ -32,11 +35,12 @@ from benchmarks.common import print_table, write_results
 
 ROOT = Path(__file__).resolve().parent.parent
 GOALS = {"success": 0.98, "collision": 0.01, "wall_s": {"cpu": 900.0, "gpu": 120.0}}
+WALL_GOALS = {"arm_reach": {"cpu": 60.0, "gpu": 60.0}}  # other tasks: GOALS["wall_s"]
 
 
-def run_seed(seed: int, runs_dir: Path, overrides: list[str], timeout: float) -> dict:
-    name = f"obstacles-seed{seed}"
-    cmd = [sys.executable, "train.py", "env=arm_reach_obstacles", f"seed={seed}", f"runs_dir={runs_dir}",
+def run_seed(env: str, seed: int, runs_dir: Path, overrides: list[str], timeout: float) -> dict:
+    name = f"{env}-seed{seed}"
+    cmd = [sys.executable, "train.py", f"env={env}", f"seed={seed}", f"runs_dir={runs_dir}",
            f"run_name={name}", "progress=false", "compile_cache=null", *overrides]
     print("$", " ".join(cmd), flush=True)
     t0 = time.perf_counter()
@@ -49,7 +53,7 @@ def run_seed(seed: int, runs_dir: Path, overrides: list[str], timeout: float) ->
     summary = json.loads((run_dir / "summary.json").read_text())
     # a process of its own too: this one keeps off the accelerator, whose
     # memory the training processes need
-    ev = subprocess.run([sys.executable, "-m", "armjax.scenes", str(run_dir), "--episodes", "1000"],
+    ev = subprocess.run([sys.executable, "-m", "armjax", "scenes", str(run_dir), "--episodes", "1000"],
                         cwd=ROOT, capture_output=True, text=True, timeout=timeout, check=True)
     heldout = json.loads(ev.stdout)
     failures = heldout.get("failures", {})
@@ -67,6 +71,7 @@ def run_seed(seed: int, runs_dir: Path, overrides: list[str], timeout: float) ->
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="arm_reach_obstacles", help="the task of `python train.py env=<task>`")
     p.add_argument("--seeds", nargs="+", type=int, default=[0])
     p.add_argument("--runs-dir", type=Path, default=None, help="where the runs go (default: a temporary folder)")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds per training command")
@@ -78,11 +83,11 @@ def main() -> None:
         runs_dir = (args.runs_dir or Path(tmp)).resolve()
         rows = []
         for seed in args.seeds:
-            rows.append(run_seed(seed, runs_dir, args.overrides, args.timeout))
+            rows.append(run_seed(args.env, seed, runs_dir, args.overrides, args.timeout))
             print_table(rows[-1:], header=len(rows) == 1)
     kind = "cpu" if jax.default_backend() == "cpu" else "gpu"  # only now: see run_seed
     med = {k: statistics.median(r[k] for r in rows) for k in ("success", "collision", "wall_s")}
-    goal_wall = GOALS["wall_s"][kind]
+    goal_wall = WALL_GOALS.get(args.env, GOALS["wall_s"])[kind]
     met = {
         "success": sum(r["success"] >= GOALS["success"] for r in rows),
         "collision": sum(r["collision"] <= GOALS["collision"] for r in rows),
@@ -91,7 +96,8 @@ def main() -> None:
     print(f"median over {len(rows)} seed(s): success {med['success']:.1%}  collisions {med['collision']:.1%}  "
           f"whole command {med['wall_s']:.0f} s  (goals >= {GOALS['success']:.0%}, <= {GOALS['collision']:.0%}, "
           f"<= {goal_wall:.0f} s; met by {met['success']}/{met['collision']}/{met['wall_s']} of {len(rows)})")
-    write_results("obstacles", rows, vars(args), tag=args.tag, median=med,
+    name = "obstacles" if args.env == "arm_reach_obstacles" else args.env
+    write_results(name, rows, vars(args), tag=args.tag, median=med,
                   goals={**GOALS, "wall_s": goal_wall}, seeds_meeting=met)
 
 

@@ -170,6 +170,27 @@ THROUGHPUT_COLS = ["backend", "physics", "num_envs", "env_steps_per_s", "train_s
                    "ratio_to_bare", "raw_batch_steps_per_s", "ratio_to_raw", "compile_s"]
 
 
+def _command_section(found: dict, task: str) -> list[str]:
+    """The shipped `python train.py env=<task>` per seed (benchmarks/obstacles.py)."""
+    if not found:
+        return []
+    lines = [f"## The shipped command (env={task})", "",
+             f"`python train.py env={task}` per seed in a fresh process, its whole wall-clock time taken from "
+             "outside, then the policy on the 1000 held-out scenes, deterministic "
+             f"(`benchmarks/obstacles.py --env {task}`).", ""]
+    for name, doc in found.items():
+        lines += [f"### {name}", "", machine_line(doc), ""]
+        lines += table(doc["rows"], ["seed", "physics", "num_envs", "success", "collision", "timeouts", "wall_s",
+                                     "setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s"]) + [""]
+        if doc.get("median"):
+            g, met = doc.get("goals", {}), doc.get("seeds_meeting", {})
+            row = {"median of": f"{len(doc['rows'])} seeds", **doc["median"],
+                   "goals": f"≥ {g.get('success')} / ≤ {g.get('collision')} / ≤ {g.get('wall_s')} s",
+                   "seeds meeting each": " / ".join(str(met.get(k, "–")) for k in ("success", "collision", "wall_s"))}
+            lines += table([row], list(row)) + [""]
+    return lines
+
+
 def build(results: Path, exclude: tuple[str, ...]) -> Path:
     docs, skipped = load(results, exclude)
     lines = [
@@ -215,22 +236,8 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
         lines += table(summary, [c for c in ("cache", "physics", "num_envs", "seeds_solved", "median_time_to_solve_s",
                                              "median_env_steps_to_solve", "median_compile_s") if any(c in r for r in summary)])
         lines += [""]
-    obstacles = {k: v for k, v in docs.items() if k.startswith("obstacles")}
-    if obstacles:
-        lines += ["## The shipped obstacle command (arm_reach_obstacles)", "",
-                  "`python train.py env=arm_reach_obstacles` per seed in a fresh process, its whole wall-clock "
-                  "time taken from outside, then the policy on the 1000 held-out scenes, deterministic "
-                  "(`benchmarks/obstacles.py`).", ""]
-    for name, doc in obstacles.items():
-        lines += [f"### {name}", "", machine_line(doc), ""]
-        lines += table(doc["rows"], ["seed", "physics", "num_envs", "success", "collision", "timeouts", "wall_s",
-                                     "setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s"]) + [""]
-        if doc.get("median"):
-            g, met = doc.get("goals", {}), doc.get("seeds_meeting", {})
-            row = {"median of": f"{len(doc['rows'])} seeds", **doc["median"],
-                   "goals": f"≥ {g.get('success')} / ≤ {g.get('collision')} / ≤ {g.get('wall_s')} s",
-                   "seeds meeting each": " / ".join(str(met.get(k, "–")) for k in ("success", "collision", "wall_s"))}
-            lines += table([row], list(row)) + [""]
+    for prefix, task in (("arm_reach-", "arm_reach"), ("obstacles", "arm_reach_obstacles")):
+        lines += _command_section({k: v for k, v in docs.items() if k.startswith(prefix)}, task)
     robust = {k: v for k, v in docs.items() if k.startswith("robustness")}
     if robust:
         lines += ["## Robustness (arm_reach_obstacles, held-out scenes)", "",

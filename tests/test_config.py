@@ -109,3 +109,9 @@ def test_train_cli_rejects_an_unknown_key(capsys):
     assert train.main(["ppo.hiden=[32]"]) == 2
     err = capsys.readouterr().err
     assert "ppo.hiden" in err and "hidden" in err
+
+
+def test_the_pure_config_modules_name_what_the_code_accepts():
+    from armjax.ppo import config, networks
+
+    assert config.ACTIVATION_NAMES == tuple(networks.ACTIVATIONS)

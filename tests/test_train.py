@@ -38,6 +38,7 @@ def _metrics(run_dir):
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     for r in rows:
         r.pop("wall_s")
+        r.pop("env_steps_per_s")
     return rows
 
 
@@ -91,13 +92,37 @@ def test_run_directory_and_bitwise_resume_after_sigkill(reference_run):
     killed_rows = len(_metrics(tmp_path / "killed"))
     assert killed_rows < 40
 
-    out = _train(tmp_path, "resume=" + str(tmp_path / "killed"))
+    out = _train(tmp_path, "resume=" + str(tmp_path / "killed"), "eval_episodes=0")
     assert "resumed at" in out.stdout and "eval          skipped" in out.stdout
     assert not (tmp_path / "killed" / "eval.json").exists()
     resumed = _metrics(tmp_path / "killed")
     reference = _metrics(full)
     assert [r["iteration"] for r in resumed] == list(range(1, 41))
     assert resumed == reference  # bit for bit, not only close
+
+
+@pytest.mark.slow
+@SHARES_REFERENCE
+def test_ctrl_c_checkpoints_and_the_resumed_run_is_bitwise_the_same(reference_run):
+    tmp_path, _ = reference_run
+    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, STEPS, "run_name=ctrl_c",
+           "eval_episodes=0"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ckpts = tmp_path / "ctrl_c" / "checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None and not (ckpts.exists() and any(ckpts.iterdir())):
+        time.sleep(0.01)
+    assert proc.poll() is None, "the run finished before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("interrupted: the last checkpoint is iteration") and "resume=" in last
+    at = checkpoint.steps(ckpts)[-1]
+    assert [r["iteration"] for r in _metrics(tmp_path / "ctrl_c")][-1] >= at  # logged up to its checkpoint
+
+    _train(tmp_path, "resume=" + str(tmp_path / "ctrl_c"))
+    assert _metrics(tmp_path / "ctrl_c") == _metrics(tmp_path / "full")
 
 
 def test_incompatible_checkpoint_is_a_clear_error(tmp_path, reach_env):

@@ -4,8 +4,9 @@
     python tools/reference_runs.py check    # runs them again and compares every number
 
 Each run is `python train.py <overrides>` on the CPU (MuJoCo C backend) in a
-scratch directory. Timing fields (wall_s, the bar's speed) are dropped; all
-else must be equal, float for float. XLA's CPU code can differ between
+scratch directory. Timing fields (wall_s, env_steps_per_s) are dropped; every
+other column of the reference must be equal, float for float (columns added
+since are listed, not compared). XLA's CPU code can differ between
 processor models, so the references hold on the machine that recorded them
 (its CPU is stored beside them); record again on a new machine before a
 refactor, then check after it.
@@ -30,7 +31,7 @@ RUNS = {
     "arm_reach_obstacles": ["env=arm_reach_obstacles", "total_env_steps=3e5", "seed=0"],
     "h_ppo": ["action_space=h_ppo", "total_env_steps=2e5"],
 }
-TIMING = {"wall_s"}
+TIMING = {"wall_s", "env_steps_per_s"}
 
 
 def run(name: str, scratch: Path) -> dict:
@@ -48,7 +49,8 @@ def differences(want: dict, got: dict) -> list[str]:
     if len(want["metrics"]) != len(got["metrics"]):
         out.append(f"{len(got['metrics'])} metrics rows, reference {len(want['metrics'])}")
     for i, (a, b) in enumerate(zip(want["metrics"], got["metrics"])):
-        for k in sorted(set(a) | set(b)):
+        # columns added since the reference are new figures, not changed ones
+        for k in sorted(a):
             if a.get(k) != b.get(k):
                 out.append(f"iteration {i + 1} {k}: {b.get(k)!r}, reference {a.get(k)!r}")
     if want["eval"] != got["eval"]:
@@ -78,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
                     "eval": json.loads((ref / "eval.json").read_text())}
             diff = differences(want, got)
             failed += bool(diff)
-            print(f"{name}: " + ("bitwise equal" if not diff else f"{len(diff)} differences"))
+            new = sorted(set(got["metrics"][0]) - set(want["metrics"][0])) if got["metrics"] else []
+            print(f"{name}: " + ("bitwise equal" if not diff else f"{len(diff)} differences")
+                  + (f" (new columns: {', '.join(new)})" if new else ""))
             for line in diff[:10]:
                 print("   ", line)
     return 1 if failed else 0

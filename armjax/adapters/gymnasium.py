@@ -47,6 +47,14 @@ def _spaces(env: ArmjaxEnv) -> tuple[gym_spaces.Box, gym_spaces.Box]:
     return obs, act
 
 
+def _actions(action: Any, shape: tuple[int, ...]) -> jax.Array:
+    """`action` as float32 of `shape`, or one clear error naming both shapes."""
+    a = np.asarray(action, np.float32)
+    if a.shape != shape:
+        raise ValueError(f"action of shape {a.shape}; this env takes shape {shape} (joint commands in [-1, 1])")
+    return jnp.asarray(a)
+
+
 def _make(env_name: str, physics: str, overrides: dict[str, Any]) -> ArmjaxEnv:
     return armjax_envs.make(env_name, physics=physics, **overrides)
 
@@ -80,7 +88,7 @@ class ArmReachEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        self._state = self._step(self._state, jnp.asarray(action, jnp.float32))
+        self._state = self._step(self._state, _actions(action, self.action_space.shape))
         s = jax.device_get(
             (self._state.obs, self._state.reward, self._state.done, self._state.truncation, self._state.metrics)
         )
@@ -138,7 +146,7 @@ class ArmReachVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        self._state = self._step(self._state, jnp.asarray(actions, jnp.float32))
+        self._state = self._step(self._state, _actions(actions, self.action_space.shape))
         st = self._state
         obs, reward, done, trunc, metrics, final_obs = jax.device_get(
             (st.obs, st.reward, st.done, st.truncation, st.metrics, st.info["final_obs"])

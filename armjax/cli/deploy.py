@@ -17,6 +17,7 @@ import numpy as np
 from armjax import deploy, scenes
 from armjax.artifacts import load_run
 
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m armjax deploy", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)

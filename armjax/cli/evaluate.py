@@ -16,6 +16,7 @@ from armjax.artifacts import load_run
 from armjax.evaluate import evaluate
 from armjax.render import render_policy_video
 
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m armjax evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -31,9 +32,13 @@ def main(argv: list[str] | None = None) -> int:
         if k not in opts or not v:
             p.error(f"bad argument {item!r}; valid: " + ", ".join(f"{k}=N" for k in opts))
         try:
-            opts[k] = int(float(v))
+            opts[k] = int(v)
         except ValueError:
-            p.error(f"{k} must be a number, got {v!r}")
+            p.error(f"{k}={v}: must be an integer")
+    if opts["episodes"] < 1 or opts["seed"] < 0:
+        p.error(f"episodes={opts['episodes']} seed={opts['seed']}: need episodes >= 1 and seed >= 0")
+    if args.video_episodes < 1:
+        p.error(f"--video-episodes={args.video_episodes}: must be >= 1")
 
     try:
         run = load_run(args.run_dir)

@@ -17,6 +17,7 @@ import yaml
 from armjax import scenes
 from armjax.artifacts import load_run
 
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m armjax scenes", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -3,42 +3,47 @@
 Examples:
     python train.py env=arm_reach
     python train.py env=arm_reach physics=mjx ppo.num_envs=4096 seed=3 total_env_steps=2e7 run_name=foo
-    python train.py resume=runs/foo
+    python train.py resume=runs/foo [total_env_steps=3e7]    # continue (or extend) a run
+    python train.py env=arm_reach --cfg                      # print the config it would run, and stop
 Every setting and its default: armjax/config.py. Presets: armjax/configs
 (env, experiment, ppo, physics, curriculum; action_space from armjax.spaces).
+Exit codes: 0 done, 2 bad config or input, 3 diverged, 130 interrupted.
 """
 
 from __future__ import annotations
 
 import sys
 
-import hydra
-from omegaconf import DictConfig
+import yaml
 
 from armjax import config
-from armjax.runner import print_summary, train
-
-
-def _run(cfg: DictConfig) -> None:
-    try:
-        summary = train(cfg)
-    except (ValueError, FileNotFoundError, FileExistsError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
-    print_summary(summary)
+from armjax.runner import Diverged, Finished, Interrupted, print_summary, train
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python train.py <overrides>`: Hydra reads sys.argv, with the task's experiment preset added."""
     args = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in args):
+        print(__doc__)
+        return 0
     try:
-        config.check_overrides(args)
-    except ValueError as e:
+        cfg = config.compose([a for a in args if a != "--cfg"])
+        if "--cfg" in args:
+            print(yaml.safe_dump(cfg, sort_keys=False), end="")
+            return 0
+        summary = train(cfg)
+    except Finished as e:
+        print(e)
+        return 0
+    except (ValueError, FileNotFoundError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    config.register()
-    sys.argv = [sys.argv[0]] + config.with_experiment(args)
-    hydra.main(config_path=str(config.CONFIG_DIR), config_name="config", version_base=None)(_run)()
+    except Diverged as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
+    except Interrupted as e:
+        print(e, file=sys.stderr)
+        return 130
+    print_summary(summary)
     return 0
 
 

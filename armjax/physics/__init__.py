@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+import sys
+
 import jax
 import mujoco
 
@@ -35,9 +38,17 @@ def make(
         from armjax.physics.mujoco_batch import MujocoBatchPhysics
 
         return MujocoBatchPhysics(model, n, nthread=nthread)
+    if jax.default_backend() == "cpu":
+        _warn_mjx_on_cpu()
     from armjax.physics.mjx import MjxPhysics
 
     return MjxPhysics(model, n)
+
+
+@functools.cache
+def _warn_mjx_on_cpu() -> None:
+    print("warning: physics=mjx on a CPU runs about 250x slower than physics=mujoco (MuJoCo C); "
+          "MJX is for GPUs", file=sys.stderr)
 
 
 __all__ = ["BACKENDS", "Physics", "make", "prepare_model", "resolve", "substeps"]

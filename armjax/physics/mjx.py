@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import sys
 
 import jax
 import jax.numpy as jnp
 import mujoco
 
-# MJX print()s the import failure of its optional Warp backend; stdout belongs
-# to the programs (the evaluation CLIs print JSON there)
-with contextlib.redirect_stdout(sys.stderr):
+# MJX print()s the import failure of its optional Warp backend, which the
+# impl="jax" path never uses: those lines are dropped, anything else goes to
+# stderr (stdout belongs to the programs: the evaluation CLIs print JSON there)
+_WARP_NOTICES = ("Failed to import warp", "Failed to import mujoco_warp")
+with contextlib.redirect_stdout(io.StringIO()) as _printed:
     from mujoco import mjx
+for _line in _printed.getvalue().splitlines():
+    if not _line.startswith(_WARP_NOTICES):
+        print(_line, file=sys.stderr)
 
 from armjax.physics.base import check_fields
 

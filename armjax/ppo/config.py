@@ -12,7 +12,17 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from armjax import schema
+
 RATIOS = ("joint", "per_head")
+ACTIVATION_NAMES = ("tanh", "relu", "elu", "silu", "gelu")  # armjax.ppo.networks.ACTIVATIONS
+# the allowed values of each numeric setting (armjax.schema.check)
+LIMITS = {
+    "num_envs": ">= 1", "rollout_length": ">= 1", "num_epochs": ">= 1", "num_minibatches": ">= 1",
+    "learning_rate": "> 0", "gamma": "[0, 1]", "gae_lambda": "[0, 1]", "clip_eps": "> 0", "value_clip_eps": "> 0",
+    "value_coef": ">= 0", "entropy_coef": ">= 0", "max_grad_norm": "> 0", "max_reset_fraction": "(0, 1]",
+    "total_env_steps": "> 0",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,6 +56,11 @@ class PPOConfig:
     total_env_steps: float = 1.5e6
 
     def __post_init__(self):
+        schema.check(self, LIMITS, "ppo.")
+        if any(not isinstance(h, int) or isinstance(h, bool) or h < 1 for h in self.hidden):
+            raise ValueError(f"ppo.hidden={list(self.hidden)}: layer widths must be integers >= 1")
+        if self.activation not in ACTIVATION_NAMES:
+            raise ValueError(f"ppo.activation={self.activation!r}; choose one of {', '.join(ACTIVATION_NAMES)}")
         if self.ratio not in RATIOS:
             raise ValueError(f"ppo.ratio={self.ratio!r}; choose one of {RATIOS}")
         batch = self.num_envs * self.rollout_length

@@ -294,6 +294,8 @@ def make_train(
                 if axis_name is not None:
                     grads = jax.lax.pmean(grads, axis_name)
                 updates, opt_state = optimizer.update(grads, opt_state, params)
+                # before clipping: a non-finite norm is the first sign of divergence
+                terms = {**terms, "grad_norm": optax.tree.norm(grads)}
                 return (optax.apply_updates(params, updates), opt_state), terms
 
             return jax.lax.scan(minibatch, (params, opt_state), shuffled)
@@ -311,6 +313,8 @@ def make_train(
             cur_state, schedule_metrics = schedule.update(cur_state, metrics)
             metrics.update(schedule_metrics)
         fit = {**{k: v.mean() for k, v in terms.items()}, "explained_variance": explained}
+        metrics["nonfinite_params"] = sum((~jnp.isfinite(p)).sum() for p in jax.tree.leaves(params)).astype(
+            jnp.float32)
         metrics.update(fit if axis_name is None else jax.lax.pmean(fit, axis_name))
         metrics["learning_rate"] = (
             lr(ts.iteration * updates_per_iteration) if callable(lr) else jnp.asarray(lr)

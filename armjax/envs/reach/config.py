@@ -8,9 +8,20 @@ from __future__ import annotations
 
 import dataclasses
 
+from armjax import schema
+from armjax.physics import BACKENDS
 from armjax.envs.reach.rewards import DEFAULT_REWARD_SCALES
 
 TARGET_REGIONS = ("home", "full")
+# the allowed values of each numeric setting (armjax.schema.check)
+LIMITS = {
+    "ctrl_dt": "> 0", "episode_length": ">= 1", "success_radius": "> 0", "target_range": "> 0",
+    "init_noise": ">= 0", "velocity_obs_scale": "> 0", "target_fine_scale": ">= 0",
+    "joint_limit_fraction": "(0, 1]", "min_obstacles": ">= 0", "max_obstacles": ">= 0",
+    "capsule_probability": "[0, 1]", "obstacle_path_offset": ">= 0", "obstacle_margin": ">= 0",
+    "clearance_obs_scale": "> 0", "proximity_margin": "> 0", "proximity_fade": ">= 0", "sample_candidates": ">= 1",
+    "obstacle_candidates": ">= 1", "action_noise": ">= 0", "history": ">= 1",
+}
 # per-env task parameters a curriculum may set at reset (armjax/curriculum.py);
 # without them the config's values are used as Python constants
 TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_offset", "target_range")
@@ -78,6 +89,13 @@ class ReachConfig:
         default_factory=lambda: {"qpos": 0.0, "qvel": 0.0, "target": 0.0, "obstacles": 0.0}
     )
     history: int = 1  # the observation stacks this many latest frames (newest first)
+
+    def __post_init__(self):
+        schema.check(self, LIMITS, "env.")
+        if self.target_region not in TARGET_REGIONS:
+            raise ValueError(f"env.target_region={self.target_region!r}; choose one of {', '.join(TARGET_REGIONS)}")
+        if self.physics not in BACKENDS and not str(self.physics).startswith("${"):
+            raise ValueError(f"env.physics={self.physics!r}; choose one of {', '.join(BACKENDS)}")
 
     @property
     def has_obstacles(self) -> bool:

@@ -1,0 +1,285 @@
+"""Fault injection: every way a run can go wrong ends in one clear error or a
+recovery that loses nothing, never in silence.
+
+Each test names the fault it injects. The training runs are small (64 envs,
+32-32 nets) and share one base run, copied before each fault."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+import yaml
+
+from armjax import artifacts, checkpoint, config, runner
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["ppo.num_envs=64", "ppo.rollout_length=8", "ppo.num_minibatches=2", "ppo.num_epochs=1",
+         "ppo.hidden=[32,32]", "chunk_iterations=2", "checkpoint_every=2", "eval_episodes=0",
+         "compile_cache=null", "progress=false"]
+ITERATIONS = 6
+STEPS = f"total_env_steps={64 * 8 * ITERATIONS}"
+EXTENDED = f"total_env_steps={64 * 8 * (ITERATIONS + 2)}"
+FAULTS = pytest.mark.xdist_group("faults")  # one worker trains the base run once
+
+
+def _train(*overrides: str) -> dict:
+    return runner.train(config.compose(list(overrides)))
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory) -> Path:
+    """A finished run with checkpoints at iterations 2, 4 and 6."""
+    runs = tmp_path_factory.mktemp("runs")
+    _train(*SMALL, STEPS, f"runs_dir={runs}", "run_name=base")
+    return runs / "base"
+
+
+@pytest.fixture
+def copy(base_run, tmp_path) -> Path:
+    target = tmp_path / "run"
+    shutil.copytree(base_run, target)
+    cfg = yaml.safe_load((target / "config.yaml").read_text())
+    (target / "config.yaml").write_text(yaml.safe_dump({**cfg, "runs_dir": str(tmp_path)}, sort_keys=False))
+    return target
+
+
+def _rows(run_dir: Path) -> list[dict]:
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def _largest_data_file(step_dir: Path) -> Path:
+    return max((p for p in step_dir.rglob("*") if p.is_file() and "ocdbt" in str(p)), key=lambda p: p.stat().st_size)
+
+
+def _tb_steps(run_dir: Path, tag: str) -> list[int]:
+    """The steps of scalar `tag` in a run's TensorBoard events (TFRecord framing)."""
+    from tensorboardX.proto import event_pb2
+
+    steps = []
+    for path in sorted((run_dir / "tb").glob("events.*")):
+        data, i = path.read_bytes(), 0
+        while i < len(data):
+            (n,) = struct.unpack("<Q", data[i:i + 8])
+            event = event_pb2.Event.FromString(data[i + 12:i + 12 + n])
+            i += 12 + n + 4
+            steps += [event.step for v in event.summary.value if v.tag == tag]
+    return steps
+
+
+# ---------------------------------------------------------------- checkpoints
+@FAULTS
+@pytest.mark.slow
+@pytest.mark.parametrize("damage", ["flip bytes", "truncate", "delete"])
+def test_damaged_newest_checkpoint_falls_back_to_an_intact_one(copy, damage, capsys):
+    data = _largest_data_file(copy / "checkpoints" / str(ITERATIONS))
+    if damage == "flip bytes":
+        raw = bytearray(data.read_bytes())
+        raw[len(raw) // 2: len(raw) // 2 + 3] = bytes(255 - b for b in raw[len(raw) // 2: len(raw) // 2 + 3])
+        data.write_bytes(bytes(raw))
+    elif damage == "truncate":
+        data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
+    else:
+        data.unlink()
+    run = artifacts.load_run(copy)
+    assert int(run.state.iteration) == ITERATIONS - 2
+    assert all(np.isfinite(x).all() for x in jax.tree.leaves(jax.device_get(run.params)))
+    err = capsys.readouterr().err
+    assert f"checkpoint {ITERATIONS} skipped" in err and "Traceback" not in err
+
+
+@FAULTS
+@pytest.mark.slow
+def test_resume_after_a_damaged_checkpoint_logs_each_iteration_once(copy, capsys):
+    data = _largest_data_file(copy / "checkpoints" / str(ITERATIONS))
+    data.write_bytes(b"\0" * data.stat().st_size)
+    summary = _train(f"resume={copy}", EXTENDED)
+    assert summary["resumed_at_iteration"] == ITERATIONS - 2
+    assert [r["iteration"] for r in _rows(copy)] == list(range(1, ITERATIONS + 3))
+    assert _tb_steps(copy, "success_rate") == [64 * 8 * i for i in range(1, ITERATIONS + 3)]
+    assert f"checkpoint {ITERATIONS} skipped" in capsys.readouterr().err
+
+
+def test_every_checkpoint_damaged_is_one_clear_error(copy):
+    for step in checkpoint.steps(copy / "checkpoints"):
+        _largest_data_file(copy / "checkpoints" / str(step)).unlink()
+    with pytest.raises(checkpoint.CorruptCheckpoint, match="step 6.*step 4.*step 2"):
+        artifacts.load_run(copy)
+
+
+# ----------------------------------------------------------------- divergence
+@FAULTS
+@pytest.mark.slow
+def test_a_diverging_run_stops_with_a_clear_error(tmp_path):
+    """Rewards of 1e38 overflow the value loss: the guard stops the run at
+    once, and no checkpoint of a non-finite state is written."""
+    with pytest.raises(runner.Diverged, match="diverged at iteration 1: non-finite .*value_loss"):
+        _train(*SMALL, STEPS, f"runs_dir={tmp_path}", "run_name=nan", "env.reward_scales.success=1e38",
+               "env.reward_scales.distance=-1e38")
+    assert checkpoint.steps(tmp_path / "nan" / "checkpoints") == []
+    assert len(_rows(tmp_path / "nan")) >= 1
+
+
+def test_the_guard_catches_sustained_nan_actions_and_bad_numbers():
+    guard = runner.Guard(steps_per_iteration=1000)
+    row = {"policy_loss": 0.1, "value_loss": 0.2, "grad_norm": 1.0, "nonfinite_params": 0.0, "nan_actions": 0.0}
+    assert guard.check([{**row, "iteration": 1}]) is None
+    assert "grad_norm" in runner.Guard(1000).check([{**row, "iteration": 2, "grad_norm": float("inf")}])
+    assert "3 parameters" in runner.Guard(1000).check([{**row, "iteration": 2, "nonfinite_params": 3.0}])
+    nan = [{**row, "iteration": i, "nan_actions": 500.0} for i in range(3, 6)]
+    assert guard.check(nan[:2]) is None  # not yet sustained
+    assert "NaN/inf actions" in guard.check(nan[2:])
+
+
+def test_non_finite_metrics_stay_out_of_tensorboard(tmp_path, capsys):
+    log = artifacts.MetricsLog(tmp_path)
+    log.write([{"iteration": 1, "env_steps": 10.0, "policy_loss": float("nan"), "success_rate": 0.5}])
+    log.close()
+    assert _tb_steps(tmp_path, "policy_loss") == [] and _tb_steps(tmp_path, "success_rate") == [10]
+    assert "NaN" not in capsys.readouterr().err
+
+
+# -------------------------------------------------------------------- resume
+def test_resume_applies_continuation_settings_and_rejects_others(copy, capsys):
+    cfg = config.compose([f"resume={copy}", EXTENDED, "eval_episodes=5"])
+    assert cfg["total_env_steps"] == 64 * 8 * (ITERATIONS + 2) and cfg["eval_episodes"] == 5
+    assert "total_env_steps" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"cannot change: ppo.hidden \(run: \[32, 32\], given: \[16,16\]\)"):
+        config.compose([f"resume={copy}", "ppo.hidden=[16,16]"])
+    assert config.compose([f"resume={copy}", "ppo.hidden=[32,32]"])["ppo"]["hidden"] == [32, 32]
+
+
+def test_resuming_a_finished_run_says_so_and_changes_nothing(copy):
+    before = (copy / "summary.json").read_text()
+    with pytest.raises(runner.Finished, match="has finished.*total_env_steps=<more than"):
+        _train(f"resume={copy}")
+    assert (copy / "summary.json").read_text() == before
+
+
+def test_resume_before_the_first_checkpoint_cuts_the_logs_back(copy):
+    """A run killed before its first checkpoint starts again at 0: its log
+    (metrics.jsonl and TensorBoard) is cut back, not appended to."""
+    assert len(_rows(copy)) == ITERATIONS
+    artifacts.MetricsLog(copy, resume_iteration=0).close()
+    assert _rows(copy) == [] and _tb_steps(copy, "success_rate") == []
+    shutil.copytree(copy.parent / "run", copy.parent / "again")
+    log = artifacts.MetricsLog(copy, resume_iteration=0)
+    log.write([{"iteration": 1, "env_steps": 512.0, "success_rate": 0.0}])
+    log.close()
+    assert _tb_steps(copy, "success_rate") == [512]
+
+
+def test_metrics_are_cut_back_to_the_restored_iteration(copy):
+    artifacts.MetricsLog(copy, resume_iteration=4).close()
+    assert [r["iteration"] for r in _rows(copy)] == [1, 2, 3, 4]
+    assert _tb_steps(copy, "success_rate") == [64 * 8 * i for i in range(1, 5)]
+
+
+# ------------------------------------------------------------ invalid values
+@pytest.mark.parametrize("override, message", [
+    ("ppo.num_envs=abc", "ppo.num_envs=abc: must be an integer"),
+    ("ppo.num_envs=0", "ppo.num_envs=0: must be >= 1"),
+    ("ppo.num_envs=-5", "ppo.num_envs=-5: must be >= 1"),
+    ("ppo.learning_rate=abc", "ppo.learning_rate=abc: must be a number"),
+    ("ppo.learning_rate=nan", "ppo.learning_rate=nan: must be finite"),
+    ("total_env_steps=abc", "total_env_steps=abc: must be a number"),
+    ("total_env_steps=-1", "total_env_steps=-1.0: must be > 0"),
+    ("seed=1.5", "seed=1.5: must be an integer"),
+    ("eval_episodes=-3", "eval_episodes=-3: must be >= 0"),
+    ("env.success_radius=0", "env.success_radius=0.0: must be > 0"),
+    ("curriculum.threshold=2", "curriculum.threshold=2.0: must be (0, 1]"),
+    ("devices=0", "devices=0: choose 'all' or a count"),
+    ("env=nope", "env=nope: no such preset; choose one of arm_reach"),
+])
+def test_bad_values_are_one_clear_error_before_anything_runs(override, message):
+    with pytest.raises(ValueError) as e:
+        config.compose([override])
+    assert message in str(e.value)
+
+
+def test_train_cli_exit_codes(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "train.py"), "ppo.num_envs=0", f"runs_dir={tmp_path}"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and out.stderr.strip() == "error: ppo.num_envs=0: must be >= 1"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_evaluate_cli_rejects_bad_episode_counts(copy, capsys):
+    from armjax.cli import evaluate
+
+    for bad in ("episodes=0", "episodes=-3", "episodes=abc"):
+        with pytest.raises(SystemExit) as e:
+            evaluate.main([str(copy), bad])
+        assert e.value.code == 2
+    assert "episodes" in capsys.readouterr().err
+
+
+def test_gymnasium_rejects_wrong_shape_actions():
+    gymnasium = pytest.importorskip("gymnasium")
+    import armjax.adapters.gymnasium  # noqa: F401
+
+    env = gymnasium.make("armjax/ArmReach-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action of shape \(5,\); this env takes shape \(6,\)"):
+        env.step(np.zeros(5))
+
+
+# ------------------------------------------------------------ failed starts
+def test_a_failed_start_leaves_no_run_directory(tmp_path):
+    with pytest.raises(FileNotFoundError, match="init_from=/nope: no checkpoints there"):
+        _train(*SMALL, f"runs_dir={tmp_path}", "run_name=a", "init_from=/nope")
+    assert not (tmp_path / "a").exists()
+
+
+@FAULTS
+def test_an_incompatible_init_from_fails_before_compiling_and_leaves_nothing(base_run, tmp_path, monkeypatch):
+    compiled = []
+    monkeypatch.setattr(runner, "enable_compile_cache", lambda path: compiled.append("build"))
+    real_jit = jax.jit
+
+    def no_compile(fn, *a, **k):
+        if getattr(fn, "__name__", "") == "iterate":
+            raise AssertionError("the training program was compiled before init_from was checked")
+        return real_jit(fn, *a, **k)
+
+    monkeypatch.setattr(runner.jax, "jit", no_compile)
+    with pytest.raises(ValueError, match=r"init_from=.*parameter .* has shape \(32,\) there and \(16,\) here"):
+        _train(*SMALL[:4], "ppo.hidden=[16,16]", *SMALL[5:], f"runs_dir={tmp_path}", "run_name=b",
+               f"init_from={base_run}")
+    assert not (tmp_path / "b").exists()
+
+
+def test_evaluating_a_run_without_checkpoints_creates_nothing(tmp_path):
+    run = tmp_path / "config-only"
+    run.mkdir()
+    (run / "config.yaml").write_text(yaml.safe_dump(config.compose(SMALL)))
+    with pytest.raises(FileNotFoundError, match="holds no checkpoint yet"):
+        artifacts.load_run(run)
+    assert sorted(p.name for p in run.iterdir()) == ["config.yaml"]
+
+
+# --------------------------------------------------------- timing, warnings
+@FAULTS
+def test_logged_times_are_the_runs_real_times(base_run):
+    rows, summary = _rows(base_run), json.loads((base_run / "summary.json").read_text())
+    walls = [r["wall_s"] for r in rows]
+    assert walls == sorted(walls) and walls[-1] <= summary["train_s"] + summary["checkpoint_s"] + 1.0
+    # each chunk's speed is its steps over its own time: never the burst of a flush
+    sps = {r["env_steps_per_s"] for r in rows}
+    assert max(sps) < 10 * summary["env_steps_per_s"]
+    assert {"video_s", "eval_s"} <= set(summary)
+
+
+def test_mjx_on_a_cpu_warns_once_and_warp_stays_quiet():
+    code = ("from armjax import envs; envs.make('arm_reach', physics='mjx'); envs.make('arm_reach', physics='mjx')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.count("physics=mjx on a CPU") == 1
+    assert "warp" not in out.stderr.lower() and "warp" not in out.stdout.lower()
