@@ -5,12 +5,13 @@
     python -m armjax scenes runs/<name> ...
     python -m armjax deploy {export,safety} runs/<name> ...
     python -m armjax mjcf convert <urdf> -o <xml>
+    python -m armjax acm [--model aubo_i5]           # the arm's allowed-collision matrix
 """
 
 import importlib
 import sys
 
-COMMANDS = ("train", "evaluate", "scenes", "deploy", "mjcf")
+COMMANDS = ("train", "evaluate", "scenes", "deploy", "mjcf", "acm")
 
 
 def main(argv: list[str] | None = None) -> int:

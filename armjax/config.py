@@ -195,9 +195,14 @@ def compose(overrides: list[str] | None = None) -> dict:
     return cfg
 
 
-# what a continuation may change: how long it trains, how it reports, where it runs
+# what a continuation may change: how long it trains, how it reports, where it
+# runs (and distributed.*, which describe this launch)
 RESUME_KEYS = ("total_env_steps", "eval_episodes", "eval_seed", "checkpoint_every", "progress", "video",
                "compile_cache", "devices")
+
+
+# a group choice on resume names the run's own preset where it is recorded
+_GROUP_KEYS = {"env": "env.name", "action_space": "action_space.name", "physics": "physics.backend"}
 
 
 def _parse(key: str, text: str) -> Any:
@@ -229,10 +234,16 @@ def resume_config(overrides: list[str]) -> dict:
         raise FileNotFoundError(f"resume={run_dir}: no config.yaml there (not a run directory)")
     saved = yaml.safe_load(path.read_text())
     flat, changes, differ = _flat(saved), {}, []
+    # how this process is launched, not how the run was: distributed.* come from the command line
+    launch = dataclasses.asdict(DistributedConfig())
     for item in overrides:
         key, _, text = item.lstrip("+").partition("=")
         if key == "resume":
             continue
+        if key.startswith("distributed.") and key.split(".", 1)[1] in launch:
+            launch[key.split(".", 1)[1]] = yaml.safe_load(text)
+            continue
+        key = _GROUP_KEYS.get(key, key)  # env=<task>: the run's env.name
         if key in RESUME_KEYS:
             changes[key] = _parse(key, text)
         elif key not in flat or flat[key] != yaml.safe_load(text):
@@ -241,7 +252,7 @@ def resume_config(overrides: list[str]) -> dict:
         raise ValueError(f"resume={run_dir}: the saved config.yaml defines the run, so these cannot change: "
                          f"{'; '.join(differ)}. A continuation may set {', '.join(RESUME_KEYS)}; "
                          "for other settings start a new run with init_from=" + run_dir)
-    cfg = {**saved, **changes, "resume": run_dir}
+    cfg = {**saved, **changes, "distributed": launch, "resume": run_dir}
     validate(cfg)
     changed = [f"{k} {saved.get(k)!r} -> {v!r}" for k, v in changes.items() if saved.get(k) != v]
     if changed:

@@ -7,6 +7,7 @@ so a frame shows exactly what the policy saw.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 import jax
 import mujoco
@@ -90,6 +91,10 @@ def write_video(path: Path, frames: list[np.ndarray], fps: int) -> None:
     import imageio.v2 as imageio
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    with imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:
-        for f in frames:
-            w.append_data(f)
+    with warnings.catch_warnings():
+        # imageio starts ffmpeg as a subprocess, which execs at once: JAX's
+        # warning about forking a multithreaded process does not apply
+        warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
+        with imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:
+            for f in frames:
+                w.append_data(f)

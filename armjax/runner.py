@@ -17,7 +17,9 @@ import json
 import math
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -63,7 +65,7 @@ def enable_compile_cache(path: str | None) -> None:
 
 
 @dataclasses.dataclass
-class Session:
+class Training:
     """A run being trained: what `prepare` and `compile_programs` set up for `loop`."""
 
     cfg: dict
@@ -94,7 +96,7 @@ def _schedule(cfg: dict) -> tuple[int, int, int]:
     return chunk, total, max(chunk, math.ceil(int(cfg["checkpoint_every"]) / chunk) * chunk)
 
 
-def prepare(cfg: Any) -> Session:
+def prepare(cfg: Any) -> Training:
     """The run's validated config and directory (nothing is written yet): a
     new run's, or `resume=`'s saved config with its continuation settings."""
     t_start = time.perf_counter()
@@ -106,7 +108,7 @@ def prepare(cfg: Any) -> Session:
     # first alone writes files other than checkpoints (Orbax coordinates those)
     primary = jax.process_index() == 0
     if cfg.get("resume"):
-        s = Session(cfg, Path(cfg["resume"]), True, primary, t_start)
+        s = Training(cfg, Path(cfg["resume"]), True, primary, t_start)
         s.chunk, s.total_iters, s.ckpt_every = _schedule(cfg)
         done = checkpoint.steps(s.run_dir / "checkpoints")
         at = done[-1] if done else 0
@@ -127,12 +129,12 @@ def prepare(cfg: Any) -> Session:
     run_dir = Path(cfg["runs_dir"]) / name
     if (run_dir / "checkpoints").exists():
         raise FileExistsError(f"{run_dir} already holds a run; use resume={run_dir} or another run_name")
-    s = Session({**cfg, "run_name": name}, run_dir, False, primary, t_start)
+    s = Training({**cfg, "run_name": name}, run_dir, False, primary, t_start)
     s.chunk, s.total_iters, s.ckpt_every = _schedule(cfg)
     return s
 
 
-def compile_programs(s: Session) -> None:
+def compile_programs(s: Training) -> None:
     """Builds the trainer and compiles its programs side by side, from the
     state's shapes alone: training here, init and then the final evaluation
     on a worker (on an accelerator the evaluation's compile may run on into
@@ -163,7 +165,7 @@ def _eval_key(cfg: dict) -> jax.Array:
     return jax.random.PRNGKey(int(cfg["eval_seed"]))
 
 
-def restore(s: Session, mngr: Any) -> int | None:
+def restore(s: Training, mngr: Any) -> int | None:
     """The state from the run's newest intact checkpoint (resume) or another
     run's policy (`init_from`); the iteration the logs continue from, if resumed."""
     if s.resume:
@@ -178,7 +180,7 @@ def restore(s: Session, mngr: Any) -> int | None:
     return None
 
 
-def start(s: Session) -> tuple[Any, int | None]:
+def start(s: Training) -> tuple[Any, int | None]:
     """The run directory, its config and the restored state: (manager, resumed at)."""
     if s.primary:
         s.created = not s.run_dir.exists()
@@ -201,7 +203,7 @@ def _rows(metrics: dict, start_iteration: int, wall: float) -> list[dict]:
 class Progress:
     """The progress bar (tqdm) and the metrics log, fed one chunk's rows at a time."""
 
-    def __init__(self, s: Session, log: artifacts.MetricsLog | None, start_iter: int):
+    def __init__(self, s: Training, log: artifacts.MetricsLog | None, start_iter: int):
         self.log, self.last, self.t_last = log, {}, 0.0
         self.steps = s.trainer.config.steps_per_iteration
         self.bar = None
@@ -259,7 +261,7 @@ def _ready(tree: Any) -> bool:
     return all(x.is_ready() for x in jax.tree.leaves(tree) if isinstance(x, jax.Array))
 
 
-def loop(s: Session, mngr: Any, progress: Progress) -> int:
+def loop(s: Training, mngr: Any, progress: Progress) -> int:
     """Trains to the end in chunks, checkpointing every `ckpt_every` iterations; the last iteration.
 
     A chunk's rows are logged once the next chunk is dispatched (fetching
@@ -285,24 +287,50 @@ def loop(s: Session, mngr: Any, progress: Progress) -> int:
                 raise Diverged(_diverged_message(s, mngr, problem))
 
     try:
-        while it < s.total_iters:
-            s.state, metrics = s.iterate(s.state)
-            # a host backend may have run the whole chunk inside the call
-            queue.append((metrics, it, time.perf_counter() if _ready(metrics) else None))
-            it += s.chunk
-            flush(keep=1)
-            if (it - first) % s.ckpt_every == 0 or it >= s.total_iters:
-                flush()
-                t = time.perf_counter()
-                checkpoint.save(mngr, it, s.state, wait=False)
-                s.times["checkpoint_s"] += time.perf_counter() - t
-    except KeyboardInterrupt:
+        with StopRequest() as stop:
+            while it < s.total_iters and not stop.requested:
+                s.state, metrics = s.iterate(s.state)
+                # a host backend may have run the whole chunk inside the call
+                queue.append((metrics, it, time.perf_counter() if _ready(metrics) else None))
+                it += s.chunk
+                flush(keep=1)
+                if (it - first) % s.ckpt_every == 0 or it >= s.total_iters:
+                    flush()
+                    t = time.perf_counter()
+                    checkpoint.save(mngr, it, s.state, wait=False)
+                    s.times["checkpoint_s"] += time.perf_counter() - t
+        if stop.requested:
+            _interrupted(s, mngr, flush)
+    except KeyboardInterrupt:  # a second Ctrl-C: at once, from wherever it came
         _interrupted(s, mngr, flush)
     s.times["train_s"] = time.perf_counter() - t_loop - s.times["checkpoint_s"]
     return it
 
 
-def _interrupted(s: Session, mngr: Any, flush: Callable[[], None]) -> None:
+class StopRequest:
+    """Ctrl-C while training: the first one ends the run after the chunk in
+    flight, checkpointed; a second one raises KeyboardInterrupt at once."""
+
+    def __init__(self):
+        self.requested, self._previous = False, None
+
+    def __enter__(self) -> "StopRequest":
+        if threading.current_thread() is threading.main_thread():  # signals reach the main thread only
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nstopping after this chunk (Ctrl-C again to stop at once)", file=sys.stderr)
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def _interrupted(s: Training, mngr: Any, flush: Callable[[], None]) -> None:
     """Ctrl-C: every finished chunk logged, the state checkpointed, one line.
 
     Rows past the checkpoint (when the interrupt came inside the call that
@@ -317,14 +345,14 @@ def _interrupted(s: Session, mngr: Any, flush: Callable[[], None]) -> None:
                       f"continue with python train.py resume={s.run_dir}") from None
 
 
-def _diverged_message(s: Session, mngr: Any, problem: str) -> str:
+def _diverged_message(s: Training, mngr: Any, problem: str) -> str:
     checkpoint.wait(mngr)
     last = mngr.latest_step()
     where = (f"the last good checkpoint is {s.run_dir / 'checkpoints' / str(last)} (iteration {last}); continue "
              f"from it with a lower learning rate: python train.py env={s.cfg['env']['name']} "
              f"init_from={s.run_dir} ppo.learning_rate=<lower>") if last is not None else "no checkpoint was written"
     return f"training diverged at {problem}; {where}"
-def finish(s: Session) -> dict | None:
+def finish(s: Training) -> dict | None:
     """The final evaluation (eval.json) and video of the trained policy."""
     t = time.perf_counter()
     result = None
@@ -378,7 +406,7 @@ def train(cfg: Any) -> dict:
     return summary
 
 
-def _summary(s: Session, it: int, start_iter: int, resumed_at: int | None, last: dict, result: dict | None) -> dict:
+def _summary(s: Training, it: int, start_iter: int, resumed_at: int | None, last: dict, result: dict | None) -> dict:
     pc, t = s.trainer.config, s.times
     return {
         "run_dir": str(s.run_dir),

@@ -264,8 +264,9 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
             lines += [f"## {title}", "", intro, ""]
         for name, doc in found.items():
             lines += [f"### {name}", "", machine_line(doc), ""] + table(doc["rows"], columns) + [""]
-    if (results / "choices.md").exists():  # hand-written: how the presets were chosen
-        lines += [(results / "choices.md").read_text().rstrip(), ""]
+    for notes in ("choices.md", "faults.md"):  # hand-written: how the presets were chosen, fault injection
+        if (results / notes).exists():
+            lines += [(results / notes).read_text().rstrip(), ""]
     if not docs:
         lines += ["No results files found.", ""]
     if skipped:

@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "armjax"
 # lowest first; a module may import from its own layer and the ones before it
 LAYERS = (
     ("schema", "normalize", "geometry"),  # pure helpers
-    ("physics", "kinematics", "mjcf"),  # the arm and its integrators
+    ("physics", "kinematics", "mjcf", "self_collision"),  # the arm: integrators, kinematics, its own collisions
     ("envs",),  # tasks: reset / step
     ("spaces", "curriculum", "adapters"),  # what sits on an env: actions, schedules, other RL stacks
     ("ppo",),  # the compiled trainer

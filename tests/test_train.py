@@ -59,7 +59,7 @@ def reference_run(tmp_path_factory):
 
 @pytest.mark.slow
 @SHARES_REFERENCE
-def test_run_directory_and_bitwise_resume_after_sigkill(reference_run):
+def test_run_directory_and_bitwise_resume_after_sigkill_and_ctrl_c(reference_run):
     tmp_path, stdout = reference_run
     assert "deterministic" in stdout and "compile" in stdout
     full = tmp_path / "full"
@@ -76,53 +76,46 @@ def test_run_directory_and_bitwise_resume_after_sigkill(reference_run):
     assert sum(phases) <= summary["total_s"] + 0.05
 
     # the same run, killed with SIGKILL once a few checkpoints exist (without
-    # the final evaluation, which the training does not depend on)
-    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, STEPS, "run_name=killed",
-           "eval_episodes=0"]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ckpts = tmp_path / "killed" / "checkpoints"
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if ckpts.exists() and any(p.name == "6" for p in ckpts.iterdir()):
-            break
-        time.sleep(0.01)
-    assert proc.poll() is None, "the run finished before it could be killed"
+    # the final evaluation, which the training does not depend on), resumed
+    # and stopped with Ctrl-C, then resumed to its end
+    killed = tmp_path / "killed"
+    proc = _start(tmp_path, STEPS, "run_name=killed", "eval_episodes=0")
+    _wait_for_checkpoint(proc, killed, "6")
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    killed_rows = len(_metrics(tmp_path / "killed"))
-    assert killed_rows < 40
+    assert len(_metrics(killed)) < 40
 
-    out = _train(tmp_path, "resume=" + str(tmp_path / "killed"), "eval_episodes=0")
-    assert "resumed at" in out.stdout and "eval          skipped" in out.stdout
-    assert not (tmp_path / "killed" / "eval.json").exists()
-    resumed = _metrics(tmp_path / "killed")
-    reference = _metrics(full)
-    assert [r["iteration"] for r in resumed] == list(range(1, 41))
-    assert resumed == reference  # bit for bit, not only close
-
-
-@pytest.mark.slow
-@SHARES_REFERENCE
-def test_ctrl_c_checkpoints_and_the_resumed_run_is_bitwise_the_same(reference_run):
-    tmp_path, _ = reference_run
-    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, STEPS, "run_name=ctrl_c",
-           "eval_episodes=0"]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    ckpts = tmp_path / "ctrl_c" / "checkpoints"
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None and not (ckpts.exists() and any(ckpts.iterdir())):
-        time.sleep(0.01)
-    assert proc.poll() is None, "the run finished before it could be interrupted"
+    proc = _start(tmp_path, "resume=" + str(killed), "eval_episodes=0")
+    _wait_for_checkpoint(proc, killed, "10")
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "Traceback" not in err
     last = err.strip().splitlines()[-1]
     assert last.startswith("interrupted: the last checkpoint is iteration") and "resume=" in last
-    at = checkpoint.steps(ckpts)[-1]
-    assert [r["iteration"] for r in _metrics(tmp_path / "ctrl_c")][-1] >= at  # logged up to its checkpoint
+    at = checkpoint.steps(killed / "checkpoints")[-1]
+    assert at >= 10 and _metrics(killed)[-1]["iteration"] >= at  # logged up to its checkpoint
 
-    _train(tmp_path, "resume=" + str(tmp_path / "ctrl_c"))
-    assert _metrics(tmp_path / "ctrl_c") == _metrics(tmp_path / "full")
+    out = _train(tmp_path, "resume=" + str(killed), "eval_episodes=0")
+    assert "resumed at" in out.stdout and "eval          skipped" in out.stdout
+    assert not (killed / "eval.json").exists()
+    resumed = _metrics(killed)
+    assert [r["iteration"] for r in resumed] == list(range(1, 41))
+    assert resumed == _metrics(full)  # bit for bit, not only close
+
+
+def _start(tmp_path, *args):
+    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, *args]
+    return subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_checkpoint(proc, run_dir, step):
+    ckpts = run_dir / "checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if ckpts.exists() and any(p.name == step for p in ckpts.iterdir()):
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"the run ended (or hung) before checkpoint {step}")
 
 
 def test_incompatible_checkpoint_is_a_clear_error(tmp_path, reach_env):
@@ -170,6 +163,7 @@ def test_evaluate_cli_and_video(reference_run, tmp_path):
     result = json.loads(out.stdout[: out.stdout.rindex("}") + 1])
     assert result["deterministic"]["episodes"] == 8
     assert video.stat().st_size > 1000
+    assert "os.fork" not in out.stderr
     bad = subprocess.run([sys.executable, "-m", "armjax", "evaluate", str(tmp_path / "nope")], capture_output=True, text=True)
     assert bad.returncode == 2 and "not a run directory" in bad.stderr
 
