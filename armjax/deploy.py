@@ -201,9 +201,12 @@ def safety_filter(env: Env, config: SafetyConfig = SafetyConfig()) -> Callable[[
         action = jnp.clip(jnp.where(finite, action, 0.0), -1.0, 1.0)
         ctrl = state.physics.ctrl
         obstacles = state.info.get("obstacles")
-        margins = jax.vmap(lambda f: env.collision_margin(env.commanded(ctrl, f * action), obstacles))(fractions)
-        now = margins[-1]  # the last fraction holds the current targets
-        ok = (margins >= config.min_clearance) | (margins >= now)
+        targets = jax.vmap(lambda f: env.commanded(ctrl, f * action))(fractions)
+        margins = jax.vmap(lambda q: env.collision_margin(q, obstacles))(targets)
+        own = jax.vmap(env.self_clearance)(targets)
+        now, own_now = margins[-1], own[-1]  # the last fraction holds the current targets
+        # the world's margin kept (or not shrunk), and the links kept apart (or not closer)
+        ok = ((margins >= config.min_clearance) | (margins >= now)) & ((own >= 0.0) | (own >= own_now))
         fraction = fractions[jnp.argmax(ok)]
         return fraction * action, {"nonfinite": ~finite, "fraction": fraction}
 

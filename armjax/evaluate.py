@@ -55,6 +55,13 @@ def rollout_episodes(
     }
     if track_min is not None:
         outcome["min_tracked"] = track_min(states)
+    # what a reach env reports besides (armjax.envs.reach): the first entry
+    # into the radius, the end effector's speed then, how far it strays after
+    reach = "reached" in states.metrics
+    if reach:
+        outcome.update(reached=jnp.zeros(episodes, bool), reach_speed=zeros, reach_step=zeros, overshoot=zeros,
+                       **{k: zeros for k in COLLISION_KINDS})
+    radius = getattr(getattr(env, "config", None), "success_radius", 0.0)
 
     def body(carry, k):
         states, out = carry
@@ -71,6 +78,8 @@ def rollout_episodes(
             "length": jnp.where(first, m["episode_length"], out["length"]),
             "return": out["return"] + jnp.where(live, nxt.reward, 0.0),
         }
+        if reach:
+            out.update(_reach_outcome(prev, m, live, first, nxt.info["step"], radius))
         if track_min is not None:
             out["min_tracked"] = jnp.where(live, jnp.minimum(prev["min_tracked"], track_min(nxt)), prev["min_tracked"])
         # finished episodes are frozen where they ended
@@ -91,10 +100,33 @@ def rollout_episodes(
     return out, trace
 
 
+COLLISION_KINDS = ("collision_table", "collision_obstacle", "collision_self")
+
+
+def _reach_outcome(prev: dict, m: dict, live: jax.Array, first: jax.Array, step: jax.Array,
+                   radius: float) -> dict:
+    """The reach figures of one step folded into the outcome so far."""
+    entry = live & (m["reached"] > 0) & ~prev["reached"]
+    after = live & prev["reached"]  # steps after the first entry, while the episode runs
+    return {
+        "reached": prev["reached"] | entry,
+        "reach_speed": jnp.where(entry, m["ee_speed"], prev["reach_speed"]),
+        "reach_step": jnp.where(entry, m["episode_length"] + jnp.where(first, 0.0, step), prev["reach_step"]),
+        "overshoot": jnp.where(after, jnp.maximum(prev["overshoot"], m["distance"] - radius), prev["overshoot"]),
+        **{k: jnp.where(first, m[k], prev[k]) for k in COLLISION_KINDS},
+    }
+
+
+def _percentiles(x: np.ndarray, name: str) -> dict[str, float | None]:
+    got = len(x) > 0
+    return {f"{name}_p50": float(np.percentile(x, 50)) if got else None,
+            f"{name}_p95": float(np.percentile(x, 95)) if got else None}
+
+
 def summarize(out: dict[str, jax.Array]) -> dict[str, float]:
     out = jax.device_get(out)
     d = np.asarray(out["final_distance"])
-    return {
+    summary = {
         "episodes": int(len(d)),
         "success_rate": float(np.mean(out["success"])),
         "collision_rate": float(np.mean(out["collision"])),
@@ -103,6 +135,20 @@ def summarize(out: dict[str, jax.Array]) -> dict[str, float]:
         "episode_length_mean": float(np.mean(out["length"])),
         "return_mean": float(np.mean(out["return"])),
     }
+    return {**summary, **reach_summary(out)}
+
+
+def reach_summary(out: dict[str, Any]) -> dict[str, float | None]:
+    """The touch outcome (ever within the radius), the collisions by kind, and
+    at the first entry: the end effector's speed (m/s), the step, and the
+    overshoot after it (m beyond the radius; 0 for episodes that end there)."""
+    if "reached" not in out:
+        return {}
+    hit = np.asarray(out["reached"], bool)
+    summary = {"reach_rate": float(hit.mean()), **{f"{k}_rate": float(np.mean(out[k])) for k in COLLISION_KINDS}}
+    for name in ("reach_speed", "reach_step", "overshoot"):
+        summary.update(_percentiles(np.asarray(out[name])[hit], name))
+    return summary
 
 
 def make_actor(trainer: Trainer, params: Any, obs_stats: RunningStats, deterministic: bool) -> Actor:

@@ -108,8 +108,13 @@ def _pad(x: np.ndarray, k: int) -> jax.Array:
 
 
 def _clear(env: Env, margin: float) -> Callable[[jax.Array, dict | None], jax.Array]:
-    """(N, nq), obstacles → (N,) bool: the configurations that keep the margin."""
-    return jax.vmap(lambda q, obs: env.collision_margin(q, obs) >= margin, in_axes=(0, None))
+    """(N, nq), obstacles → (N,) bool: the configurations that keep the margin
+    from the world and do not touch themselves."""
+
+    def free(q: jax.Array, obs: dict | None) -> jax.Array:
+        return (env.collision_margin(q, obs) >= margin) & (env.self_clearance(q) >= 0.0)
+
+    return jax.vmap(free, in_axes=(0, None))
 
 
 @functools.lru_cache(maxsize=8)

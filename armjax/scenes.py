@@ -24,7 +24,7 @@ from armjax.artifacts import Run
 from armjax.config import make_env
 from armjax.deploy import SafetyConfig, filtered_actor
 from armjax.envs.base import Env, State
-from armjax.evaluate import make_actor, rollout_episodes
+from armjax.evaluate import make_actor, reach_summary, rollout_episodes
 
 HELDOUT_SEED = 7_000_001
 
@@ -74,6 +74,7 @@ def summarize(out: dict[str, jax.Array], scenes: State | None = None) -> dict[st
         summary["min_clearance_hist_cm"] = np.histogram(
             np.clip(finite * 100, -1, 20), bins=np.arange(-1, 21, 1)
         )[0].tolist()
+    summary.update(reach_summary(out))
     summary["failures"] = _failures(out, scenes)
     return summary
 

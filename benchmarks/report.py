@@ -254,6 +254,10 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
          "Joint-space plans played in the env at half the velocity limits (`benchmarks/planner.py`).",
          ["episodes", "plans_found", "success", "collision", "timeouts", "plan_s_median", "plan_s_p95",
           "path_steps_median"]),
+        ("generalisation", "Generalisation (every policy on every held-out set it can play)",
+         "Success in the set's own mode, the touch outcome, collisions by kind (`benchmarks/generalisation.py`).",
+         ["policy", "heldout", "success", "reach", "collision", "table", "self", "obstacle", "final_distance_m",
+          "reach_step_p50", "reach_speed_p50"]),
         ("safety", "Safety filter (held-out scenes)",
          "One obstacle policy with the deployment filter off and at several clearances "
          "(`python -m armjax deploy safety`).",

@@ -53,7 +53,8 @@ class Env(abc.ABC):
     * `step_size` (nu,): joint-target change (rad) per unit of action;
     * `commanded(ctrl, action)`: the joint targets an action leads to;
     * `collision_margin(qpos, obstacles)` and `clearance(qpos, obstacles)`:
-      how far (m) the arm clears what a collision counts, and the obstacles;
+      how far (m) the arm clears the world (table, obstacles), and the obstacles;
+    * `self_clearance(qpos)`: how far (m) its links clear each other;
     * `chain` (forward kinematics and Jacobians) and `model` (the MjModel);
     * `obstacle_slots`: how many obstacles a scene may hold.
     """

@@ -13,6 +13,7 @@ from armjax.physics import BACKENDS
 from armjax.envs.reach.rewards import DEFAULT_REWARD_SCALES
 
 TARGET_REGIONS = ("home", "full")
+SUCCESS_MODES = ("touch", "settle")
 # the allowed values of each numeric setting (armjax.schema.check)
 LIMITS = {
     "ctrl_dt": "> 0", "episode_length": ">= 1", "success_radius": "> 0", "target_range": "> 0",
@@ -20,11 +21,13 @@ LIMITS = {
     "joint_limit_fraction": "(0, 1]", "min_obstacles": ">= 0", "max_obstacles": ">= 0",
     "capsule_probability": "[0, 1]", "obstacle_path_offset": ">= 0", "obstacle_margin": ">= 0",
     "clearance_obs_scale": "> 0", "proximity_margin": "> 0", "proximity_fade": ">= 0", "sample_candidates": ">= 1",
-    "obstacle_candidates": ">= 1", "action_noise": ">= 0", "history": ">= 1",
+    "obstacle_candidates": ">= 1", "action_noise": ">= 0", "history": ">= 1", "settle_speed": "> 0", "workspace_scale": "[0, 1]", "self_margin": ">= 0",
+    "settle_steps": ">= 1",
 }
 # per-env task parameters a curriculum may set at reset (armjax/curriculum.py);
 # without them the config's values are used as Python constants
-TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_offset", "target_range")
+TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_offset", "target_range",
+             "workspace_scale")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +45,12 @@ class ReachConfig:
     target_region: str = "home"
     target_range: float = 1.0
     min_target_height: float = 0.1
+    # start poses: home ± init_noise rad ("home"), or a configuration drawn
+    # from the whole joint range ("full"), clear of the table and of itself
+    start_region: str = "home"
+    # "full" regions are drawn from home + workspace_scale × (uniform − home):
+    # a curriculum widens them from near home (0) to the whole range (1)
+    workspace_scale: float = 1.0
     init_noise: float = 0.1  # start pose: home ± this, rad
     velocity_limits: tuple[float, ...] = (3.14, 3.14, 3.14, 2.6, 2.6, 2.6)
     velocity_obs_scale: float = 5.0  # observation: tanh(qvel / scale)
@@ -51,6 +60,17 @@ class ReachConfig:
     joint_limit_fraction: float = 0.95
     table_height: float = 0.0
     table_collision: bool = True
+    # the arm's links against each other, over the checked pairs of the
+    # allowed-collision matrix mjcf/<acm>.acm.json (armjax.self_collision)
+    self_collision: bool = True
+    acm: str = "aubo_i5"
+    self_margin: float = 0.005  # m between links kept in sampled start and goal poses
+    # "touch": success, and the episode's end, at the first step within
+    # success_radius; "settle": the end effector must stay within the radius,
+    # slower than settle_speed (m/s), for settle_steps control steps
+    success_mode: str = "touch"
+    settle_speed: float = 0.05
+    settle_steps: int = 10
     reward_scales: dict[str, float] = dataclasses.field(default_factory=lambda: dict(DEFAULT_REWARD_SCALES))
     # obstacles: how many per episode (uniform in [min, max]), their sizes and
     # how far from the straight start→target line they are placed
@@ -92,8 +112,10 @@ class ReachConfig:
 
     def __post_init__(self):
         schema.check(self, LIMITS, "env.")
-        if self.target_region not in TARGET_REGIONS:
-            raise ValueError(f"env.target_region={self.target_region!r}; choose one of {', '.join(TARGET_REGIONS)}")
+        for key, choices in (("target_region", TARGET_REGIONS), ("start_region", TARGET_REGIONS),
+                             ("success_mode", SUCCESS_MODES)):
+            if getattr(self, key) not in choices:
+                raise ValueError(f"env.{key}={getattr(self, key)!r}; choose one of {', '.join(choices)}")
         if self.physics not in BACKENDS and not str(self.physics).startswith("${"):
             raise ValueError(f"env.physics={self.physics!r}; choose one of {', '.join(BACKENDS)}")
 

@@ -26,7 +26,8 @@ from armjax.mjcf import load_model
 
 # episode metrics every step reports, besides one "reward/<term>" per term
 _METRICS = ("distance", "success", "collision", "episode_end", "episode_return", "episode_length",
-            "nan_actions", "physics_resets")
+            "nan_actions", "physics_resets", "reached", "ee_speed", "collision_table", "collision_obstacle",
+            "collision_self")
 
 
 def check_config(config: ReachConfig, nu: int) -> None:
@@ -106,7 +107,8 @@ class ArmReach(Env):
         if task is None:
             # Python constants: without a curriculum nothing new is traced
             return {"min_obstacles": c.min_obstacles, "max_obstacles": c.max_obstacles, "obstacle_scale": 1.0,
-                    "obstacle_path_offset": c.obstacle_path_offset, "target_range": c.target_range}
+                    "obstacle_path_offset": c.obstacle_path_offset, "target_range": c.target_range,
+                    "workspace_scale": c.workspace_scale}
         bad = sorted(set(task) ^ set(TASK_KEYS))
         if bad:
             raise ValueError(f"task parameters {bad} missing or unknown; expected {TASK_KEYS}")
@@ -119,8 +121,10 @@ class ArmReach(Env):
         return jnp.min(self.scene.slot_clearance(self.chain.capsules(qpos), obstacles))
 
     def collision_margin(self, qpos: jax.Array, obstacles: dict | None) -> jax.Array:
-        """The distance (m) by which the arm at `qpos` clears everything a
-        collision counts (obstacles, and the table where it is checked); < 0 is a collision."""
+        """The distance (m) by which the arm at `qpos` clears the world (obstacles,
+        and the table where it is checked); < 0 is a collision. Its links' distance
+        to each other is `self_clearance`: they sit 1.75 cm apart at home, so the
+        two take different margins."""
         caps = self.chain.capsules(qpos)
         margin = jnp.asarray(jnp.inf, jnp.float32)
         if self.config.table_collision:
@@ -128,6 +132,11 @@ class ArmReach(Env):
         if self.has_obstacles:
             margin = jnp.minimum(margin, jnp.min(self.scene.slot_clearance(caps, obstacles)))
         return margin
+
+    def self_clearance(self, qpos: jax.Array) -> jax.Array:
+        """The smallest distance (m) between two links the allowed-collision
+        matrix checks; < 0 is a self-collision, inf when self_collision is off."""
+        return self.scene.self_clearance(self.chain.capsules(qpos))
 
     def commanded(self, ctrl: jax.Array, action: jax.Array) -> jax.Array:
         """The joint position targets after `action` (in [-1, 1]) is applied to targets `ctrl`."""
@@ -139,7 +148,7 @@ class ArmReach(Env):
         t = self._task(task)
         key = rng.typed(key)
         k_start, k_target, k_obs, k_next = jax.random.split(key, 4)
-        qpos = self.scene.start(k_start)
+        qpos = self.scene.start(k_start, t)
         target, goal_q = self.scene.target(k_target, t)
         info: dict[str, Any] = {
             "rng": rng.raw(k_next),
@@ -148,8 +157,10 @@ class ArmReach(Env):
             "prev_action": jnp.zeros(self.action_size),
             "step": jnp.zeros((), jnp.int32),
             "episode_return": jnp.zeros(()),
+            "settled": jnp.zeros((), jnp.int32),  # steps in a row within the radius, slow enough
         }
         ee = self.chain.ee_pos(qpos)
+        info["prev_ee"] = ee
         if self.has_obstacles:
             info["obstacles"] = self.scene.obstacles(k_obs, qpos, goal_q, ee, target, t)
         if task is not None:
@@ -186,7 +197,8 @@ class ArmReach(Env):
     def _geometry(self, qpos: jax.Array, info: dict) -> dict:
         """The exact geometry the reward and termination use."""
         ee, caps = self.chain.ee_and_capsules(qpos)
-        geo = {"ee": ee, "dist": jnp.linalg.norm(info["target"] - ee), "table": self.scene.table_clearance(caps)}
+        geo = {"ee": ee, "dist": jnp.linalg.norm(info["target"] - ee), "table": self.scene.table_clearance(caps),
+               "self": self.scene.self_clearance(caps)}
         if self.has_obstacles:
             geo.update(self._obstacle_clearances(caps, info["obstacles"]))
             geo["clearance"] = jnp.min(geo["per_slot"])
@@ -245,13 +257,26 @@ class ArmReach(Env):
         qvel = jnp.where(diverged, jnp.zeros_like(qvel), qvel)
         return PhysicsState(qpos=qpos, qvel=qvel, ctrl=ctrl), diverged
 
-    def _collided(self, geo: dict) -> jax.Array:
-        collided = jnp.zeros((), bool)
-        if self.config.table_collision:
-            collided |= geo["table"] < 0.0
-        if self.has_obstacles:
-            collided |= geo["clearance"] < 0.0
-        return collided
+    def _collisions(self, geo: dict) -> dict[str, jax.Array]:
+        """What the arm touches this step: the table (where checked), an obstacle, itself."""
+        no = jnp.zeros((), bool)
+        return {
+            "table": geo["table"] < 0.0 if self.config.table_collision else no,
+            "obstacle": geo["clearance"] < 0.0 if self.has_obstacles else no,
+            "self": geo["self"] < 0.0,
+        }
+
+    def _success(self, geo: dict, info: dict, collided: jax.Array) -> tuple[jax.Array, dict]:
+        """(success, its metrics): at the first step within the radius ("touch"),
+        or once within it and slow for `settle_steps` steps in a row ("settle")."""
+        c = self.config
+        reached = (geo["dist"] < c.success_radius) & ~collided
+        speed = jnp.linalg.norm(geo["ee"] - info["prev_ee"]) / c.ctrl_dt
+        if c.success_mode == "touch":
+            return reached, {"reached": reached, "ee_speed": speed}
+        settled = jnp.where(reached & (speed <= c.settle_speed), info["settled"] + 1, 0)
+        info["settled"] = settled
+        return settled >= c.settle_steps, {"reached": reached, "ee_speed": speed}
 
     def _reward_terms(self, geo: dict, qpos: jax.Array, action: jax.Array, prev_action: jax.Array,
                       success: jax.Array, collided: jax.Array, step: jax.Array) -> dict[str, jax.Array]:
@@ -282,8 +307,9 @@ class ArmReach(Env):
         obs, geo = self._observe(phys, {**info, "prev_action": action}, k_obs)
         if self.config.history > 1:
             obs, info["obs_history"] = robust.push_history(info["obs_history"], obs)
-        collided = self._collided(geo)
-        success = (geo["dist"] < self.config.success_radius) & ~collided
+        hits = self._collisions(geo)
+        collided = hits["table"] | hits["obstacle"] | hits["self"]
+        success, reach = self._success(geo, info, collided)
         terms = self._reward_terms(geo, phys.qpos, action, state.info["prev_action"], success, collided,
                                    state.info["step"])
         reward = jnp.where(diverged, 0.0, sum(terms.values()))
@@ -298,8 +324,11 @@ class ArmReach(Env):
             episode_end=done, episode_return=jnp.where(done > 0, episode_return, 0.0),
             episode_length=jnp.where(done > 0, step, 0).astype(jnp.float32),
             nan_actions=(~finite).any().astype(jnp.float32), physics_resets=diverged.astype(jnp.float32),
+            **{k: v.astype(jnp.float32) for k, v in reach.items()},
+            **{f"collision_{k}": v.astype(jnp.float32) for k, v in hits.items()},
         )
-        info.update(prev_action=action, step=jnp.where(done > 0, 0, step),
-                    episode_return=jnp.where(done > 0, 0.0, episode_return))
+        info.update(prev_action=action, step=jnp.where(done > 0, 0, step), prev_ee=geo["ee"],
+                    episode_return=jnp.where(done > 0, 0.0, episode_return),
+                    settled=jnp.where(done > 0, 0, info["settled"]))
         return state.replace(physics=phys, obs=obs, reward=reward, done=done,
                              truncation=truncated.astype(jnp.float32), metrics=metrics, info=info)

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from armjax import geometry, kinematics
+from armjax import geometry, kinematics, self_collision
 from armjax.envs.reach.config import ReachConfig
 
 OBSTACLE_SLOTS = 3  # obstacle bodies in scene_reach.xml
@@ -33,6 +33,8 @@ class Scene:
 
     def __init__(self, model: mujoco.MjModel, chain: kinematics.Chain, config: ReachConfig):
         self.config = config
+        # the link pairs a self-collision counts for (none when it is off)
+        self.self_pairs = self_collision.acm_for(config.acm, model).pairs if config.self_collision else ()
         self.chain = chain
         self.nq = model.nq
         jnt = model.actuator_trnid[:, 0]  # the actuated joints, in actuator order
@@ -60,6 +62,21 @@ class Scene:
         gap = d - caps.radius.reshape(lead) - obstacles["radius"][None]
         return gap if per_link else gap.min(axis=0)
 
+    def self_clearance(self, caps: kinematics.Capsules) -> jax.Array:
+        """The smallest clearance between two links the ACM checks; inf when off."""
+        if not self.self_pairs:
+            return jnp.asarray(jnp.inf, jnp.float32)
+        return jnp.min(self_collision.pair_clearance(caps, self.self_pairs))
+
+    def pose_clear(self, caps: kinematics.Capsules) -> jax.Array:
+        """Whether a pose keeps `obstacle_margin` from the table (where checked)
+        and `self_margin` between its links (some links sit 1.75 cm apart at home)."""
+        c = self.config
+        ok = self.self_clearance(caps) > c.self_margin
+        if c.table_collision:
+            ok &= self.table_clearance(caps) > c.obstacle_margin
+        return ok
+
     def slot_clearance(self, caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
         """Clearance (slots,) between the arm and each obstacle; inf for empty slots."""
         return jnp.where(obstacles["active"], self.obstacle_gap(caps, obstacles), jnp.inf)
@@ -70,26 +87,37 @@ class Scene:
         return jnp.where(obstacles["active"][None], gap, jnp.inf)
 
     # -------------------------------------------------------------- sampling
-    def start(self, key: jax.Array) -> jax.Array:
-        noise = jax.random.uniform(key, self.home.shape, minval=-self.config.init_noise,
-                                   maxval=self.config.init_noise)
-        return jnp.clip(self.home + noise, self.lo, self.hi)
+    def _widened(self, key: jax.Array, n: int, scale: Any) -> jax.Array:
+        """(n, nq) configurations of the whole joint range pulled toward home by `scale` < 1."""
+        q = jax.random.uniform(key, (n, self.nq), minval=self.lo, maxval=self.hi)
+        if isinstance(scale, float) and scale == 1.0:
+            return q  # the config's constant: nothing to trace
+        return jnp.clip(self.home + scale * (q - self.home), self.lo, self.hi)
 
-    def _joint_candidates(self, key: jax.Array, n: int, target_range: Any) -> jax.Array:
+    def start(self, key: jax.Array, task: dict) -> jax.Array:
+        """Home ± init_noise, or ("full") the first of `sample_candidates`
+        configurations from the (widened) joint range clear of the table and itself."""
+        c = self.config
+        if c.start_region == "home":
+            noise = jax.random.uniform(key, self.home.shape, minval=-c.init_noise, maxval=c.init_noise)
+            return jnp.clip(self.home + noise, self.lo, self.hi)
+        q = self._widened(key, c.sample_candidates, task["workspace_scale"])
+        ee, caps = jax.vmap(self.chain.ee_and_capsules)(q)
+        valid = jax.vmap(self.pose_clear)(caps) & (ee[:, 2] >= c.min_target_height)
+        return first_valid(valid, q)
+
+    def _joint_candidates(self, key: jax.Array, n: int, task: dict) -> jax.Array:
         if self.config.target_region == "home":
-            q = self.home + jax.random.uniform(key, (n, self.nq), minval=-target_range, maxval=target_range)
-        else:
-            q = jax.random.uniform(key, (n, self.nq), minval=self.lo, maxval=self.hi)
-        return jnp.clip(q, self.lo, self.hi)
+            r = task["target_range"]
+            return jnp.clip(self.home + jax.random.uniform(key, (n, self.nq), minval=-r, maxval=r), self.lo, self.hi)
+        return jnp.clip(self._widened(key, n, task["workspace_scale"]), self.lo, self.hi)
 
     def target(self, key: jax.Array, task: dict) -> tuple[jax.Array, jax.Array]:
         """A reachable target and a joint configuration that reaches it."""
         c = self.config
-        q = self._joint_candidates(key, c.sample_candidates, task["target_range"])
+        q = self._joint_candidates(key, c.sample_candidates, task)
         ee, caps = jax.vmap(self.chain.ee_and_capsules)(q)
-        valid = ee[:, 2] >= c.min_target_height
-        if c.table_collision:
-            valid &= jax.vmap(self.table_clearance)(caps) > c.obstacle_margin
+        valid = (ee[:, 2] >= c.min_target_height) & jax.vmap(self.pose_clear)(caps)
         return first_valid(valid, (ee, q))
 
     def _obstacle_candidates(self, key: jax.Array, ee0: jax.Array, target: jax.Array, task: dict) -> dict:

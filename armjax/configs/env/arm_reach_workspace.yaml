@@ -1,0 +1,18 @@
+# Reach anywhere: each episode starts from a random configuration of the whole
+# joint range (clear of the table and of itself, end effector above 10 cm)
+# and reaches the end-effector position of another such configuration; it
+# succeeds only by arriving and staying (success_mode: settle).
+# Trainer settings: experiment/arm_reach_workspace.yaml.
+name: arm_reach_workspace
+start_region: full
+target_region: full
+success_mode: settle
+# the longest move is one joint across its whole range: 6.1 rad at 2.6-3.14
+# rad/s takes 97-117 control steps; 200 steps (4 s) leave room to brake and
+# for the 10 settle steps
+episode_length: 200
+# about a quarter of uniform full-range configurations are valid poses: 64
+# candidates fail about once in 10^8
+sample_candidates: 64
+# a crash must never pay: the distance penalty of the skipped steps, and a large one-off cost
+reward_scales: {collision: -50.0, collision_horizon: 1.0}

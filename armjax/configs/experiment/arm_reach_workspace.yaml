@@ -1,0 +1,12 @@
+# @package _global_
+# Trainer settings of arm_reach_workspace: wider trunks for a policy that
+# must know the whole workspace, the workspace curriculum, an annealed
+# learning rate; on a GPU 16 times the envs at the same iteration count.
+defaults:
+  - override /curriculum: workspace
+total_env_steps: ${armjax.per_backend:${physics.backend},50e6,800e6}
+ppo:
+  hidden: [256, 256]
+  anneal_lr: true
+  num_envs: ${armjax.per_backend:${physics.backend},1024,16384}
+  max_reset_fraction: ${armjax.per_backend:${physics.backend},0.125,1.0}
