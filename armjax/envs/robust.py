@@ -18,7 +18,6 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 
 # config field -> what it scales
 DYNAMICS_OPTIONS = ("mass_scale", "damping_scale", "armature_scale", "gain_scale")
