@@ -95,16 +95,7 @@ def test_damaged_newest_checkpoint_falls_back_to_an_intact_one(copy, damage, cap
     assert f"checkpoint {ITERATIONS} skipped" in err and "Traceback" not in err
 
 
-@FAULTS
-@pytest.mark.slow
-def test_resume_after_a_damaged_checkpoint_logs_each_iteration_once(copy, capsys):
-    data = _largest_data_file(copy / "checkpoints" / str(ITERATIONS))
-    data.write_bytes(b"\0" * data.stat().st_size)
-    summary = _train(f"resume={copy}", EXTENDED)
-    assert summary["resumed_at_iteration"] == ITERATIONS - 2
-    assert [r["iteration"] for r in _rows(copy)] == list(range(1, ITERATIONS + 3))
-    assert _tb_steps(copy, "success_rate") == [64 * 8 * i for i in range(1, ITERATIONS + 3)]
-    assert f"checkpoint {ITERATIONS} skipped" in capsys.readouterr().err
+# resuming past a damaged checkpoint, end to end: tests/test_train.py
 
 
 def test_every_checkpoint_damaged_is_one_clear_error(copy):

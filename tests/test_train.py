@@ -59,7 +59,7 @@ def reference_run(tmp_path_factory):
 
 @pytest.mark.slow
 @SHARES_REFERENCE
-def test_run_directory_and_bitwise_resume_after_sigkill_and_ctrl_c(reference_run):
+def test_run_directory_and_bitwise_resume_after_sigkill_ctrl_c_and_a_damaged_checkpoint(reference_run):
     tmp_path, stdout = reference_run
     assert "deterministic" in stdout and "compile" in stdout
     full = tmp_path / "full"
@@ -92,11 +92,16 @@ def test_run_directory_and_bitwise_resume_after_sigkill_and_ctrl_c(reference_run
     assert proc.returncode == 130 and "Traceback" not in err
     last = err.strip().splitlines()[-1]
     assert last.startswith("interrupted: the last checkpoint is iteration") and "resume=" in last
-    at = checkpoint.steps(killed / "checkpoints")[-1]
-    assert at >= 10 and _metrics(killed)[-1]["iteration"] >= at  # logged up to its checkpoint
+    steps = checkpoint.steps(killed / "checkpoints")
+    assert steps[-1] >= 10 and _metrics(killed)[-1]["iteration"] >= steps[-1]  # logged up to its checkpoint
 
+    # the newest checkpoint damaged: the resume falls back to the one before
+    data = max((p for p in (killed / "checkpoints" / str(steps[-1])).rglob("*") if p.is_file() and "ocdbt" in str(p)),
+               key=lambda p: p.stat().st_size)
+    data.write_bytes(b"\0" * data.stat().st_size)
     out = _train(tmp_path, "resume=" + str(killed), "eval_episodes=0")
-    assert "resumed at" in out.stdout and "eval          skipped" in out.stdout
+    assert f"resumed at {steps[-2]}" in out.stdout and "eval          skipped" in out.stdout
+    assert f"checkpoint {steps[-1]} skipped" in out.stderr
     assert not (killed / "eval.json").exists()
     resumed = _metrics(killed)
     assert [r["iteration"] for r in resumed] == list(range(1, 41))
@@ -180,7 +185,10 @@ def test_evaluate_plays_both_modes_as_their_own_rollouts_would(reference_run):
     for mode, det in (("deterministic", True), ("stochastic", False)):
         act = make_actor(run.trainer, run.params, run.obs_stats, det)
         alone = summarize(jax.jit(lambda k: rollout_episodes(run.env, act, k, 12)[0])(key))
-        assert both[mode] == pytest.approx(alone, rel=1e-5, abs=1e-6), mode
+        # figures of no episode (no entry into the radius) are None in both
+        assert {k for k, v in both[mode].items() if v is None} == {k for k, v in alone.items() if v is None}
+        numbers = {k: v for k, v in alone.items() if v is not None}
+        assert {k: both[mode][k] for k in numbers} == pytest.approx(numbers, rel=1e-5, abs=1e-6), mode
 
 
 @pytest.mark.slow

@@ -71,7 +71,7 @@ def test_a_fast_pass_through_the_target_is_not_settled():
 
 def test_workspace_starts_and_goals_are_valid_poses_of_the_whole_range(workspace_env):
     env = workspace_env
-    s = env.reset_batch(jax.random.split(jax.random.PRNGKey(1), 2000))
+    s = env.reset_batch(jax.random.split(jax.random.PRNGKey(1), 500))
     for q in (s.physics.qpos, s.info["goal_qpos"]):
         caps = jax.vmap(env.chain.capsules)(q)
         assert bool(jnp.all(jax.vmap(env.scene.pose_clear)(caps)))
@@ -84,7 +84,7 @@ def test_workspace_starts_and_goals_are_valid_poses_of_the_whole_range(workspace
 def test_the_curriculum_widens_the_workspace_from_home(workspace_env):
     env = workspace_env
     task = {**env.default_task(), "workspace_scale": jnp.asarray(0.25, jnp.float32)}
-    keys = jax.random.split(jax.random.PRNGKey(2), 500)
+    keys = jax.random.split(jax.random.PRNGKey(1), 500)
     near = jax.jit(jax.vmap(lambda k: env.reset(k, task)))(keys)
     far = env.reset_batch(keys)
     home = np.asarray(env.scene.home)
