@@ -28,6 +28,7 @@ ITERATIONS = 6
 STEPS = f"total_env_steps={64 * 8 * ITERATIONS}"
 EXTENDED = f"total_env_steps={64 * 8 * (ITERATIONS + 2)}"
 FAULTS = pytest.mark.xdist_group("faults")  # one worker trains the base run once
+pytestmark = FAULTS
 
 
 def _train(*overrides: str) -> dict:
@@ -75,7 +76,6 @@ def _tb_steps(run_dir: Path, tag: str) -> list[int]:
 
 
 # ---------------------------------------------------------------- checkpoints
-@FAULTS
 @pytest.mark.slow
 @pytest.mark.parametrize("damage", ["flip bytes", "truncate", "delete"])
 def test_damaged_newest_checkpoint_falls_back_to_an_intact_one(copy, damage, capsys):
@@ -106,7 +106,6 @@ def test_every_checkpoint_damaged_is_one_clear_error(copy):
 
 
 # ----------------------------------------------------------------- divergence
-@FAULTS
 @pytest.mark.slow
 def test_a_diverging_run_stops_with_a_clear_error(tmp_path):
     """Rewards of 1e38 overflow the value loss: the guard stops the run at
@@ -229,7 +228,6 @@ def test_a_failed_start_leaves_no_run_directory(tmp_path):
     assert not (tmp_path / "a").exists()
 
 
-@FAULTS
 def test_an_incompatible_init_from_fails_before_compiling_and_leaves_nothing(base_run, tmp_path, monkeypatch):
     compiled = []
     monkeypatch.setattr(runner, "enable_compile_cache", lambda path: compiled.append("build"))
@@ -257,7 +255,6 @@ def test_evaluating_a_run_without_checkpoints_creates_nothing(tmp_path):
 
 
 # --------------------------------------------------------- timing, warnings
-@FAULTS
 def test_logged_times_are_the_runs_real_times(base_run):
     rows, summary = _rows(base_run), json.loads((base_run / "summary.json").read_text())
     walls = [r["wall_s"] for r in rows]
