@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Callable, NamedTuple, Protocol
 
 import flax.linen as nn
@@ -251,14 +252,8 @@ def make_train(
 
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
-    def one_iteration(ts: TrainState, _):
-        key, k_roll, k_perm = jax.random.split(ts.key, 3)
-        if schedule is not None:
-            # episodes that start from here on are drawn with the schedule's task
-            task = schedule.task(ts.curriculum, c.num_envs)
-            ts = ts.replace(env_state=ts.env_state.replace(info={**ts.env_state.info, "task": task}))
-        env_state, running_return, traj, returns_seen, raw_obs = rollout(ts, own(k_roll))
-
+    def advantages_of(ts: TrainState, env_state: State, traj: Transition, returns_seen: jax.Array):
+        """GAE over the rollout, rewards scaled by the running return std."""
         reward_scale = 1.0
         return_stats = ts.return_stats
         if c.reward_scaling:
@@ -277,48 +272,60 @@ def make_train(
             c.gamma,
             c.gae_lambda,
         )
+        return advantages, returns, return_stats
 
+    def minibatch(carry, mb):
+        params, opt_state = carry
+        tr, adv, ret = mb
+        (_, terms), grads = grad_fn(params, tr, adv, ret)
+        if axis_name is not None:
+            grads = jax.lax.pmean(grads, axis_name)
+        updates, opt_state = optimizer.update(grads, opt_state, params)
+        # before clipping: a non-finite norm is the first sign of divergence
+        terms = {**terms, "grad_norm": optax.tree.norm(grads)}
+        return (optax.apply_updates(params, updates), opt_state), terms
+
+    def epoch(flat, carry, k):
+        perm = jax.random.permutation(k, c.steps_per_iteration)
+        shuffled = jax.tree.map(
+            lambda x: x[perm].reshape((c.num_minibatches, minibatch_size) + x.shape[1:]), flat
+        )
+        return jax.lax.scan(minibatch, carry, shuffled)
+
+    def fit_metrics(ts, params, terms, traj, returns) -> dict:
+        """The loss terms, explained variance, learning rate and a divergence count."""
+        explained = 1.0 - jnp.var(returns - traj.value) / (jnp.var(returns) + 1e-8)
+        fit = {**{k: v.mean() for k, v in terms.items()}, "explained_variance": explained}
+        metrics = fit if axis_name is None else jax.lax.pmean(fit, axis_name)
+        metrics["nonfinite_params"] = sum(
+            (~jnp.isfinite(p)).sum() for p in jax.tree.leaves(params)
+        ).astype(jnp.float32)
+        metrics["learning_rate"] = (
+            lr(ts.iteration * updates_per_iteration) if callable(lr) else jnp.asarray(lr)
+        )
+        return metrics
+
+    def one_iteration(ts: TrainState, _):
+        key, k_roll, k_perm = jax.random.split(ts.key, 3)
+        if schedule is not None:
+            # episodes that start from here on are drawn with the schedule's task
+            task = schedule.task(ts.curriculum, c.num_envs)
+            ts = ts.replace(env_state=ts.env_state.replace(info={**ts.env_state.info, "task": task}))
+        env_state, running_return, traj, returns_seen, raw_obs = rollout(ts, own(k_roll))
+        advantages, returns, return_stats = advantages_of(ts, env_state, traj, returns_seen)
         flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (traj, advantages, returns))
-
-        def epoch(carry, k):
-            params, opt_state = carry
-            perm = jax.random.permutation(k, c.steps_per_iteration)
-            shuffled = jax.tree.map(
-                lambda x: x[perm].reshape((c.num_minibatches, minibatch_size) + x.shape[1:]), flat
-            )
-
-            def minibatch(carry, mb):
-                params, opt_state = carry
-                tr, adv, ret = mb
-                (_, terms), grads = grad_fn(params, tr, adv, ret)
-                if axis_name is not None:
-                    grads = jax.lax.pmean(grads, axis_name)
-                updates, opt_state = optimizer.update(grads, opt_state, params)
-                # before clipping: a non-finite norm is the first sign of divergence
-                terms = {**terms, "grad_norm": optax.tree.norm(grads)}
-                return (optax.apply_updates(params, updates), opt_state), terms
-
-            return jax.lax.scan(minibatch, (params, opt_state), shuffled)
-
         (params, opt_state), terms = jax.lax.scan(
-            epoch, (ts.params, ts.opt_state), jax.random.split(own(k_perm), c.num_epochs)
+            functools.partial(epoch, flat), (ts.params, ts.opt_state),
+            jax.random.split(own(k_perm), c.num_epochs),
         )
 
         obs_stats = ts.obs_stats.update(raw_obs, axis_name) if c.normalize_observations else ts.obs_stats
-        var_returns = jnp.var(returns)
-        explained = 1.0 - jnp.var(returns - traj.value) / (var_returns + 1e-8)
         metrics = episode_summary(traj.metrics, axis_name)
         cur_state = ts.curriculum
         if schedule is not None:
             cur_state, schedule_metrics = schedule.update(cur_state, metrics)
             metrics.update(schedule_metrics)
-        fit = {**{k: v.mean() for k, v in terms.items()}, "explained_variance": explained}
-        metrics["nonfinite_params"] = sum((~jnp.isfinite(p)).sum() for p in jax.tree.leaves(params)).astype(
-            jnp.float32)
-        metrics.update(fit if axis_name is None else jax.lax.pmean(fit, axis_name))
-        metrics["learning_rate"] = (
-            lr(ts.iteration * updates_per_iteration) if callable(lr) else jnp.asarray(lr)
-        )
+        metrics.update(fit_metrics(ts, params, terms, traj, returns))
         steps = c.steps_per_iteration * (1 if axis_name is None else jax.lax.psum(1, axis_name))
         new = TrainState(
             params=params,
