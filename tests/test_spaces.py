@@ -94,6 +94,21 @@ def test_gaussian_matches_scipy():
     assert abs(s.mean() - 0.3) < 0.005 and abs(s.std() - np.exp(-1.0)) < 0.005
 
 
+def test_state_dependent_std_starts_as_the_parameter_and_can_vary_with_the_state():
+    from armjax.spaces.continuous import LOG_STD_RANGE, GaussianHead
+
+    head = GaussianHead(3, init_log_std=-0.5, state_std=True)
+    features = jnp.asarray(RNG.normal(size=(4, 8)), jnp.float32)
+    params = head.init(jax.random.PRNGKey(0), features)
+    out = head.apply(params, features)
+    np.testing.assert_allclose(out["log_std"], -0.5)  # zero-initialised: as the state-independent head
+    kernel = params["params"]["log_std_state"]["kernel"]
+    params["params"]["log_std_state"]["kernel"] = jnp.ones_like(kernel) * 10.0
+    varied = head.apply(params, features)["log_std"]
+    assert float(jnp.std(varied[:, 0])) > 0.1
+    assert float(varied.min()) >= LOG_STD_RANGE[0] and float(varied.max()) <= LOG_STD_RANGE[1]
+
+
 @pytest.mark.parametrize("mean,log_std", [(0.0, 0.0), (0.8, -0.7), (-1.5, 0.4)])
 def test_tanh_gaussian_density_and_entropy(mean, log_std):
     sigma = np.exp(log_std)

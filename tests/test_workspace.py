@@ -59,6 +59,21 @@ def test_settle_needs_the_end_effector_to_stay_slow_within_the_radius():
     assert float(t.metrics["success"]) == 1.0 and float(t.done) == 1.0
 
 
+def test_the_hold_term_pays_each_slow_step_within_the_radius():
+    env = envs.make("arm_reach", physics="mujoco", success_mode="settle",
+                    reward_scales={"hold": 0.5, "arrival_speed": -1.0})
+    q = np.asarray(env.scene.home)
+    s = _state_at(env, q, env.chain.ee_pos(jnp.asarray(q)))
+    step = jax.jit(env.step_episode)
+    slow = step(s, jnp.zeros(6))
+    assert float(slow.metrics["reward/hold"]) == 0.5
+    assert abs(float(slow.metrics["reward/arrival_speed"]) + float(slow.metrics["ee_speed"])) < 1e-6
+    fast = step(s.replace(info={**s.info, "prev_ee": s.info["prev_ee"] + jnp.array([0.01, 0.0, 0.0])}), jnp.zeros(6))
+    assert float(fast.metrics["reward/hold"]) == 0.0 and float(fast.metrics["reward/arrival_speed"]) < -0.4
+    # off by default: not even logged
+    assert "reward/hold" not in jax.jit(envs.make("arm_reach", physics="mujoco").step_episode)(s, jnp.zeros(6)).metrics
+
+
 def test_a_fast_pass_through_the_target_is_not_settled():
     env = envs.make("arm_reach", physics="mujoco", success_mode="settle")
     q = np.asarray(env.scene.home)

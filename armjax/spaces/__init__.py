@@ -3,8 +3,8 @@
 =====================  ==============================================  =====================================
 name                   family                                          options
 =====================  ==============================================  =====================================
-continuous             Gaussian, clipped to [-1, 1]                    init_log_std
-continuous_tanh        Gaussian squashed by tanh (log-det corrected)   init_log_std
+continuous             Gaussian, clipped to [-1, 1]                    init_log_std, state_std
+continuous_tanh        Gaussian squashed by tanh (log-det corrected)   init_log_std, state_std
 joint_steps            categorical: joint ±step or hold (13)           step (fraction of max joint step)
 cartesian_steps        categorical: EE ±x/±y/±z or hold (7), DLS       step (m), damping
 multi_discrete         K bins per joint, one trunk, nu heads           bins (odd, default 5)
@@ -29,12 +29,12 @@ from armjax.spaces.hybrid import Hybrid
 from armjax.spaces.multi_discrete import FlatDiscrete, MultiDiscrete
 
 
-def _continuous(env: Any, init_log_std: float = 0.0) -> ActionSpace:
-    return Continuous(env.action_size, init_log_std=init_log_std)
+def _continuous(env: Any, init_log_std: float = 0.0, state_std: bool = False) -> ActionSpace:
+    return Continuous(env.action_size, init_log_std=init_log_std, state_std=state_std)
 
 
-def _continuous_tanh(env: Any, init_log_std: float = 0.0) -> ActionSpace:
-    return Continuous(env.action_size, init_log_std=init_log_std, squash="tanh")
+def _continuous_tanh(env: Any, init_log_std: float = 0.0, state_std: bool = False) -> ActionSpace:
+    return Continuous(env.action_size, init_log_std=init_log_std, squash="tanh", state_std=state_std)
 
 
 def _joint_steps(env: Any, step: float = 1.0) -> ActionSpace:

@@ -1,4 +1,4 @@
-"""Continuous joint increments: a diagonal Gaussian with state-independent log σ."""
+"""Continuous joint increments: a diagonal Gaussian, log σ a parameter or a function of the state."""
 
 from __future__ import annotations
 
@@ -10,9 +10,17 @@ from armjax.spaces import distributions as D
 from armjax.spaces.base import ActionSpace, Params
 
 
+# bounds of a state-dependent log σ: the head's output is unbounded
+LOG_STD_RANGE = (-7.0, 2.0)
+
+
 class GaussianHead(nn.Module):
     action_size: int
     init_log_std: float = 0.0
+    # log σ = the parameter + a linear function of the trunk features (zero at
+    # initialisation): a policy that must hold still at the goal can go quiet
+    # there and keep exploring elsewhere
+    state_std: bool = False
 
     @nn.compact
     def __call__(self, features: jax.Array) -> Params:
@@ -20,6 +28,9 @@ class GaussianHead(nn.Module):
         log_std = self.param(
             "log_std", nn.initializers.constant(self.init_log_std), (self.action_size,)
         )
+        if self.state_std:
+            shift = nn.Dense(self.action_size, kernel_init=nn.initializers.zeros, name="log_std_state")(features)
+            return {"mean": mean, "log_std": jnp.clip(log_std + shift, *LOG_STD_RANGE)}
         return {"mean": mean, "log_std": jnp.broadcast_to(log_std, mean.shape)}
 
 
@@ -35,16 +46,18 @@ class Continuous(ActionSpace):
     mode is tanh(mean).
     """
 
-    def __init__(self, action_size: int, init_log_std: float = 0.0, squash: str = "clip"):
+    def __init__(self, action_size: int, init_log_std: float = 0.0, squash: str = "clip",
+                 state_std: bool = False):
         if squash not in SQUASHES:
             raise ValueError(f"squash={squash!r}; choose one of {SQUASHES}")
         self.action_size = action_size
         self.init_log_std = init_log_std
+        self.state_std = state_std
         self.squash = squash
         self.name = "continuous" if squash == "clip" else "continuous_tanh"
 
     def head(self) -> nn.Module:
-        return GaussianHead(self.action_size, self.init_log_std)
+        return GaussianHead(self.action_size, self.init_log_std, self.state_std)
 
     def sample(self, params: Params, key: jax.Array) -> jax.Array:
         if self.squash == "tanh":

@@ -68,7 +68,7 @@ class ArmReach(Env):
         self.step_size = jnp.asarray(config.velocity_limits, jnp.float32) * config.ctrl_dt
         self.workspace_radius = float(np.linalg.norm(np.asarray(self.chain.ee_pos(jnp.zeros(self.model.nq)))))
         self.reward_scales = {**{k: 0.0 for k in rewards.DEFAULT_REWARD_SCALES}, **config.reward_scales}
-        optional = {"proximity": self.has_obstacles, "collision_horizon": True}
+        optional = {"proximity": self.has_obstacles, "collision_horizon": True, "hold": True, "arrival_speed": True}
         self._terms = tuple(k for k in rewards.DEFAULT_REWARD_SCALES
                             if k not in optional or (optional[k] and self.reward_scales[k]))
         self.dynamics = robust.Dynamics(self.model, config)
@@ -279,7 +279,8 @@ class ArmReach(Env):
         return settled >= c.settle_steps, {"reached": reached, "ee_speed": speed}
 
     def _reward_terms(self, geo: dict, qpos: jax.Array, action: jax.Array, prev_action: jax.Array,
-                      success: jax.Array, collided: jax.Array, step: jax.Array) -> dict[str, jax.Array]:
+                      success: jax.Array, collided: jax.Array, step: jax.Array,
+                      reach: dict) -> dict[str, jax.Array]:
         """Every switched-on term, times its scale."""
         c = self.config
         unit = (qpos[: self.model.nu] - self.joint_low) / (self.joint_high - self.joint_low)
@@ -292,6 +293,10 @@ class ArmReach(Env):
         }
         if "proximity" in self._terms:
             terms["proximity"] = rewards.proximity(geo["clearance"], geo["dist"], c.proximity_margin, c.proximity_fade)
+        if "hold" in self._terms:
+            terms["hold"] = rewards.hold(reach["reached"], reach["ee_speed"], c.settle_speed)
+        if "arrival_speed" in self._terms:
+            terms["arrival_speed"] = rewards.arrival_speed(reach["reached"], reach["ee_speed"])
         if "collision_horizon" in self._terms:
             remaining = (c.episode_length - step - 1).astype(jnp.float32)
             terms["collision_horizon"] = rewards.collision_horizon(collided, remaining, geo["dist"],
@@ -311,7 +316,7 @@ class ArmReach(Env):
         collided = hits["table"] | hits["obstacle"] | hits["self"]
         success, reach = self._success(geo, info, collided)
         terms = self._reward_terms(geo, phys.qpos, action, state.info["prev_action"], success, collided,
-                                   state.info["step"])
+                                   state.info["step"], reach)
         reward = jnp.where(diverged, 0.0, sum(terms.values()))
         step = state.info["step"] + 1
         terminated = success | collided | diverged

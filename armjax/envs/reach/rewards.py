@@ -24,6 +24,11 @@ DEFAULT_REWARD_SCALES: dict[str, float] = {
     # per step, × how far the arm is inside `proximity_margin` of an obstacle
     # (0 at the margin, 1 at contact): shaping that keeps a safety distance
     "proximity": 0.0,
+    # settle mode's shaping: per step within success_radius and slower than
+    # settle_speed ("hold"), and × the end-effector speed (m/s) within the
+    # radius ("arrival_speed"): the streak the success needs, paid step by step
+    "hold": 0.0,
+    "arrival_speed": 0.0,
 }
 
 
@@ -56,6 +61,14 @@ def proximity(clearance: jax.Array, dist: jax.Array, margin: float, fade: float)
     if fade > 0:
         term *= jnp.clip(dist / fade, 0.0, 1.0)
     return term
+
+
+def hold(reached: jax.Array, speed: jax.Array, settle_speed: float) -> jax.Array:
+    return (reached & (speed <= settle_speed)).astype(jnp.float32)
+
+
+def arrival_speed(reached: jax.Array, speed: jax.Array) -> jax.Array:
+    return jnp.where(reached, speed, 0.0)
 
 
 def collision_horizon(
