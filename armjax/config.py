@@ -300,7 +300,8 @@ def validate(cfg: dict) -> None:
     valid = spaces.options(space.get("name", ActionSpaceConfig.name))
     bad = sorted(set(space.get("options") or {}) - set(valid))
     if bad:
-        raise ValueError(f"action_space.options {bad} do not apply to {space.get('name')}; valid: {', '.join(valid)}")
+        raise ValueError(f"action_space.options {bad} do not apply to {space.get('name')}; valid: {', '.join(valid)} "
+                         f"(an option an experiment preset sets is dropped with ~action_space.options.{bad[0]})")
     devices = cfg.get("devices", "all")
     if devices != "all" and (isinstance(devices, bool) or not isinstance(devices, int) or devices < 1):
         raise ValueError(f"devices={devices!r}: choose 'all' or a count >= 1")

@@ -7,9 +7,9 @@ defaults:
   - env: arm_reach
   - physics: auto
   - curriculum: none
+  - action_space: continuous
   - experiment: arm_reach
   - ppo: null
-  - action_space: continuous
   - _self_
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none

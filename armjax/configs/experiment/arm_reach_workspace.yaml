@@ -1,9 +1,13 @@
 # @package _global_
 # Trainer settings of arm_reach_workspace: wider trunks for a policy that
 # must know the whole workspace, the workspace curriculum, an annealed
-# learning rate; on a GPU 16 times the envs at the same iteration count.
+# learning rate, a state-dependent exploration σ (a settling arm must go
+# quiet at the goal while exploring elsewhere); on a GPU 16 times the envs at
+# the same iteration count.
 defaults:
   - override /curriculum: workspace
+action_space:
+  options: {state_std: true}
 total_env_steps: ${armjax.per_backend:${physics.backend},50e6,800e6}
 ppo:
   hidden: [256, 256]

@@ -1,0 +1,2 @@
+# the arm's own smooth dynamics in pure JAX (serial hinge chains; armjax/physics/chain.py)
+backend: chain
