@@ -28,7 +28,7 @@ LAYERS = (
 # function-level imports kept on purpose: optional extras, and backends that
 # cost seconds to import but serve one configuration
 LAZY = {"onnx", "onnxruntime", "tqdm", "tensorboardX", "imageio", "armjax.physics.mjx",
-        "armjax.physics.mujoco_batch"}
+        "armjax.physics.mujoco_batch", "armjax.physics.chain"}
 
 
 def _layer(module: str) -> int:

@@ -1,4 +1,5 @@
-"""Physics backends: `mujoco` (MuJoCo C batch), `mjx` (MuJoCo XLA), `auto`."""
+"""Physics backends: `mujoco` (MuJoCo C batch), `mjx` (MuJoCo XLA), `chain`
+(the arm's smooth dynamics written out in JAX), `auto`."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import mujoco
 
 from armjax.physics.base import Physics, prepare_model, substeps
 
-BACKENDS = ("mujoco", "mjx", "auto")
+BACKENDS = ("mujoco", "mjx", "chain", "auto")
 
 
 def resolve(name: str) -> str:
@@ -38,6 +39,10 @@ def make(
         from armjax.physics.mujoco_batch import MujocoBatchPhysics
 
         return MujocoBatchPhysics(model, n, nthread=nthread)
+    if name == "chain":
+        from armjax.physics.chain import ChainPhysics
+
+        return ChainPhysics(model, n)
     if jax.default_backend() == "cpu":
         _warn_mjx_on_cpu()
     from armjax.physics.mjx import MjxPhysics

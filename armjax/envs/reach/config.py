@@ -34,7 +34,7 @@ TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_
 class ReachConfig:
     name: str = "arm_reach"  # the preset this config was made from
     scene: str = "scene_reach"
-    physics: str = "auto"  # mujoco | mjx | auto
+    physics: str = "auto"  # mujoco | mjx | chain | auto
     constraints: bool = False  # MuJoCo's joint-limit solver (targets are clipped anyway)
     ctrl_dt: float = 0.02
     episode_length: int = 100
