@@ -25,6 +25,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
+import jax
 import yaml
 from hydra import compose as hydra_compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
@@ -45,7 +46,7 @@ GROUPS = ("env", "experiment", "ppo", "physics", "curriculum", "action_space")
 
 @dataclasses.dataclass
 class PhysicsConfig:
-    backend: str = ReachConfig.physics  # mujoco | mjx | auto (mujoco on a CPU, mjx on a GPU)
+    backend: str = ReachConfig.physics  # mujoco | mjx | chain | auto (mujoco on a CPU, mjx on a GPU)
     constraints: bool = ReachConfig.constraints
 
 
@@ -68,12 +69,13 @@ class DistributedConfig:
 
 
 def per_backend(backend: str, cpu_value: Any, accelerator_value: Any) -> Any:
-    """`${armjax.per_backend:${physics.backend},A,B}`: A where the physics is
-    MuJoCo C (the CPU path), B where it is MJX (`auto` on an accelerator).
-    An unknown backend gives A; `build` then names it."""
+    """`${armjax.per_backend:${physics.backend},A,B}`: A on the CPU path
+    (MuJoCo C, or `chain` on a CPU), B on an accelerator (MJX, `chain` on a
+    GPU, `auto` there). An unknown backend gives A; `build` then names it."""
     if backend == "auto":
         backend = physics.resolve(backend)
-    return accelerator_value if backend == "mjx" else cpu_value
+    on_accelerator = backend == "mjx" or (backend == "chain" and jax.default_backend() != "cpu")
+    return accelerator_value if on_accelerator else cpu_value
 
 
 OmegaConf.register_new_resolver("armjax.per_backend", per_backend, replace=True)

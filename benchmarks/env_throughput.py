@@ -1,7 +1,8 @@
 """Environment steps/s per physics backend, against raw MuJoCo C batch stepping.
 
     python benchmarks/env_throughput.py                      # CPU default: mujoco backend
-    python benchmarks/env_throughput.py --backends mujoco mjx --envs 4096 16384 65536
+    python benchmarks/env_throughput.py --backends mujoco chain --envs 1024 4096
+    python benchmarks/env_throughput.py --backends mjx chain --envs 4096 16384 65536   # a GPU
 
 For each backend and env count: a jitted `lax.scan` of `--steps` control steps
 of `vector_step` (the path the trainer uses: `vmap(env.step)` with compacted
@@ -95,7 +96,7 @@ def elapsed(fn) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="arm_reach", choices=envs.names())
-    p.add_argument("--backends", nargs="+", default=["mujoco"], choices=["mujoco", "mjx"])
+    p.add_argument("--backends", nargs="+", default=["mujoco"], choices=["mujoco", "mjx", "chain"])
     p.add_argument("--envs", nargs="+", type=int, default=[256, 1024, 4096])
     p.add_argument("--steps", type=int, default=100, help="control steps per timed rollout")
     p.add_argument("--repeats", type=int, default=7)

@@ -8,6 +8,7 @@ import dataclasses
 import typing
 from pathlib import Path
 
+import jax
 import pytest
 import yaml
 
@@ -115,3 +116,11 @@ def test_the_pure_config_modules_name_what_the_code_accepts():
     from armjax.ppo import config, networks
 
     assert config.ACTIVATION_NAMES == tuple(networks.ACTIVATIONS)
+
+
+def test_per_backend_settings_follow_the_device_the_physics_runs_on():
+    from armjax.config import per_backend
+
+    assert per_backend("mujoco", "cpu", "gpu") == "cpu" and per_backend("mjx", "cpu", "gpu") == "gpu"
+    # chain runs wherever JAX runs: here, the CPU
+    assert per_backend("chain", "cpu", "gpu") == ("cpu" if jax.default_backend() == "cpu" else "gpu")
