@@ -10,3 +10,6 @@ target_region: full
 success_mode: settle
 episode_length: 200
 sample_candidates: 64
+# the settle recipe of arm_reach_workspace (benchmarks/results/choices.md)
+reward_scales: {hold: 0.5}
+target_fine_scale: 0.05
