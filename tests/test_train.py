@@ -24,13 +24,20 @@ SMALL = [
     "chunk_iterations=2",
     "checkpoint_every=2",
     "eval_episodes=16",
-    "compile_cache=null",
     "progress=false",
+    # a program without a host call, so JAX's persistent cache (one per runs
+    # directory) serves the killed and resumed processes: they compile once
+    "physics=chain",
 ]
 
 
+def _command(tmp_path, *args) -> list[str]:
+    return [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}",
+            f"compile_cache={tmp_path / 'jax-cache'}", *SMALL, *args]
+
+
 def _train(tmp_path, *args, check=True, **kw):
-    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, *args]
+    cmd = _command(tmp_path, *args)
     return subprocess.run(cmd, capture_output=True, text=True, check=check, cwd=tmp_path, **kw)
 
 
@@ -109,7 +116,7 @@ def test_run_directory_and_bitwise_resume_after_sigkill_ctrl_c_and_a_damaged_che
 
 
 def _start(tmp_path, *args):
-    cmd = [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, *args]
+    cmd = _command(tmp_path, *args)
     return subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
