@@ -2,8 +2,7 @@
 # goal configurations are drawn from home + scale × (uniform − home). A stage
 # is passed at 25 % rolling training success: settling is judged under the
 # exploration noise of training, which keeps training success far below the
-# deterministic policy's (0.2-0.3 on arm_reach in settle mode when the
-# deterministic policy settles in 96 % of held-out episodes).
+# deterministic policy's (benchmarks/results/choices.md).
 stages:
   - {workspace_scale: 0.25}
   - {workspace_scale: 0.5}
