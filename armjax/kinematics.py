@@ -16,6 +16,8 @@ import mujoco
 import numpy as np
 from flax import struct
 
+from armjax.scalars import add as _add, axis_angle as _axis_angle, mm as _mm, mul as _mul, mv as _mv
+
 
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
     m = np.zeros(9)
@@ -23,54 +25,13 @@ def _quat_to_mat(q: np.ndarray) -> np.ndarray:
     return m.reshape(3, 3)
 
 
-# Poses are kept as nested lists of scalars and multiplied out term by term,
-# skipping the constant zeros: under vmap every entry is an (N,) array, XLA on
-# the CPU fuses the whole chain into a few loops, and a principal-axis joint
-# costs a handful of multiplies instead of batched 3×3 GEMMs.
+# Poses are kept as nested lists of scalars (armjax.scalars): a principal-axis
+# joint costs a handful of multiplies instead of batched 3×3 GEMMs.
 Mat = list  # 3×3 as [[a, b, c], ...] of scalars (traced or constant floats)
-
-
-def _mul(x, y):
-    if isinstance(x, float) and x == 0.0 or isinstance(y, float) and y == 0.0:
-        return 0.0
-    if isinstance(x, float) and x == 1.0:
-        return y
-    if isinstance(y, float) and y == 1.0:
-        return x
-    return x * y
-
-
-def _add(*terms):
-    terms = [t for t in terms if not (isinstance(t, float) and t == 0.0)]
-    if not terms:
-        return 0.0
-    out = terms[0]
-    for t in terms[1:]:
-        out = out + t
-    return out
-
-
-def _mm(a: Mat, b: Mat) -> Mat:
-    return [[_add(*(_mul(a[i][k], b[k][j]) for k in range(3))) for j in range(3)] for i in range(3)]
-
-
-def _mv(a: Mat, v) -> list:
-    return [_add(*(_mul(a[i][k], v[k]) for k in range(3))) for i in range(3)]
 
 
 def _const(m: np.ndarray) -> Mat:
     return [[float(x) for x in row] for row in np.asarray(m, dtype=np.float64)]
-
-
-def _axis_angle(axis: np.ndarray, angle: jax.Array) -> Mat:
-    """Rotation about a constant unit `axis` by `angle` (Rodrigues, expanded)."""
-    x, y, z = (float(a) for a in axis)
-    c, s = jnp.cos(angle), jnp.sin(angle)
-    t = 1.0 - c
-    k = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
-    kk = _const(np.array(k) @ np.array(k))
-    eye = _const(np.eye(3))
-    return [[_add(eye[i][j], _mul(k[i][j], s), _mul(kk[i][j], t)) for j in range(3)] for i in range(3)]
 
 
 def _stack_vec(v: list) -> jax.Array:

@@ -36,7 +36,7 @@ MjModel at construction.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, NamedTuple, Union
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -44,9 +44,24 @@ import mujoco
 import numpy as np
 
 from armjax.physics.base import MODEL_FIELDS, check_fields
+from armjax.scalars import (
+    Scalar,
+    Vec,
+    floats as _floats,
+    is_const as _is,
+    mul as _mul,
+    add as _add,
+    neg as _neg,
+    sub as _sub,
+    dot as _dot,
+    vadd as _vadd,
+    scale as _scale,
+    cross as _cross,
+    mv as _mv,
+    mm as _mm,
+    axis_angle as _axis_angle,
+)
 
-Scalar = Union[float, jax.Array]
-Vec = list  # of Scalar
 _DSBL = mujoco.mjtDisableBit
 _ENBL = mujoco.mjtEnableBit
 _JNT = mujoco.mjtJoint
@@ -211,10 +226,6 @@ def _mat(quat: np.ndarray) -> tuple:
     return _floats(out.reshape(3, 3))
 
 
-def _floats(x: np.ndarray):
-    return tuple(_floats(r) for r in x) if np.ndim(x) > 1 else tuple(float(v) for v in x)
-
-
 def _bodies(m: mujoco.MjModel) -> tuple:
     """The moving bodies in tree order: those below the first joint's body."""
     root = int(m.dof_bodyid[0])
@@ -283,75 +294,6 @@ def _read(m: mujoco.MjModel) -> _Chain:
 
 # ---------------------------------------------------------------------------
 # scalar algebra: floats are trace-time constants, zeros and ones vanish
-
-
-def _is(x: Scalar, v: float) -> bool:
-    return isinstance(x, float) and x == v
-
-
-def _mul(x: Scalar, y: Scalar) -> Scalar:
-    if _is(x, 0.0) or _is(y, 0.0):
-        return 0.0
-    if _is(x, 1.0):
-        return y
-    if _is(y, 1.0):
-        return x
-    return x * y
-
-
-def _add(*terms: Scalar) -> Scalar:
-    terms = [t for t in terms if not _is(t, 0.0)]
-    if not terms:
-        return 0.0
-    out = terms[0]
-    for t in terms[1:]:
-        out = out + t
-    return out
-
-
-def _neg(x: Scalar) -> Scalar:
-    return 0.0 if _is(x, 0.0) else -x
-
-
-def _sub(x: Scalar, y: Scalar) -> Scalar:
-    return _add(x, _neg(y))
-
-
-def _dot(a: Vec, b: Vec) -> Scalar:
-    return _add(*(_mul(x, y) for x, y in zip(a, b)))
-
-
-def _vadd(*vs: Vec) -> Vec:
-    return [_add(*xs) for xs in zip(*vs)]
-
-
-def _scale(v: Vec, s: Scalar) -> Vec:
-    return [_mul(x, s) for x in v]
-
-
-def _cross(a: Vec, b: Vec) -> Vec:
-    return [_sub(_mul(a[1], b[2]), _mul(a[2], b[1])),
-            _sub(_mul(a[2], b[0]), _mul(a[0], b[2])),
-            _sub(_mul(a[0], b[1]), _mul(a[1], b[0]))]
-
-
-def _mv(m: list, v: Vec) -> Vec:
-    return [_dot(row, v) for row in m]
-
-
-def _mm(a: list, b: list) -> list:
-    cols = list(zip(*b))
-    return [[_dot(row, col) for col in cols] for row in a]
-
-
-def _axis_angle(axis: tuple, angle: Scalar) -> list:
-    """Rotation by `angle` about a constant unit axis (Rodrigues, expanded)."""
-    x, y, z = axis
-    c, s = jnp.cos(angle), jnp.sin(angle)
-    t = 1.0 - c
-    k = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
-    kk = _floats(np.array(k) @ np.array(k))
-    return [[_add(float(i == j), _mul(k[i][j], s), _mul(kk[i][j], t)) for j in range(3)] for i in range(3)]
 
 
 # spatial vectors: (angular 3, linear 3) in the base frame; motion and force
