@@ -20,8 +20,9 @@ LAYERS = (
     ("parallel", "checkpoint", "evaluate"),  # around the trainer: devices, state on disk, rollouts
     ("config",),  # settings -> env, space, trainer
     ("artifacts",),  # run directories: Run, load_run, metrics
-    ("render", "deploy", "planning"),  # what is done with a trained run
+    ("render", "deploy"),  # what is done with a trained run
     ("scenes",),  # held-out scene sets, played with or without the safety filter
+    ("planning",),  # IK, planners and trajectories, and the planner-guided stack played on scenes
     ("runner",),  # the host loop
     ("cli", "__main__"),  # command lines
 )
