@@ -43,7 +43,7 @@ class IKOutcome(enum.IntEnum):
 
 @dataclasses.dataclass(frozen=True)
 class IKConfig:
-    restarts: int = 64  # random initial configurations per target, uniform in the joint limits
+    restarts: int = 64  # initial configurations per target, spread over the joint limits
     iterations: int = 25  # damped-least-squares steps from each
     # m: the damping λ of dq = Jᵀ(JJᵀ + λ²I)⁻¹e; it keeps steps bounded near
     # singular poses, where the arm's Jacobian loses a direction
@@ -158,12 +158,12 @@ def _distinct(q: jax.Array, ok: jax.Array, distinct: float) -> jax.Array:
 
 
 def _outcome(error: jax.Array, ok: jax.Array, tolerance: float) -> jax.Array:
-    return jnp.where(ok.any(), IKOutcome.REACHED,
-                     jnp.where((error <= tolerance).any(), IKOutcome.COLLIDING, IKOutcome.OUT_OF_REACH)).astype(jnp.int32)
+    near = jnp.where((error <= tolerance).any(), IKOutcome.COLLIDING, IKOutcome.OUT_OF_REACH)
+    return jnp.where(ok.any(), IKOutcome.REACHED, near).astype(jnp.int32)
 
 
 def solve_ik_target(env: Env, config: IKConfig, target: jax.Array, obstacles: dict | None,
-                 start: jax.Array | None, key: jax.Array) -> IKResult:
+                    start: jax.Array | None, key: jax.Array) -> IKResult:
     """One target (3,): the pure, vmappable core of `solve_ik`."""
     q = descend(env, config, target, _seeds(env, key, start, config.restarts))
     error, clearance, ok = _assess(env, config, target, q, obstacles)
@@ -199,7 +199,7 @@ def _batched(env: Env, config: IKConfig, shared_obstacles: bool) -> Callable[...
 
 
 def solve_ik(env: Env, targets: jax.Array, obstacles: dict | None = None, start: jax.Array | None = None, *,
-          config: IKConfig = IKConfig(), key: jax.Array) -> IKResult:
+             config: IKConfig = IKConfig(), key: jax.Array) -> IKResult:
     """Goal configurations for one target (3,) or a batch (T, 3).
 
     `obstacles`: the scene's (`state.info["obstacles"]`, batched along the
