@@ -14,14 +14,17 @@ FAR, UNDER_TABLE = [0.0, 0.0, 3.0], [0.4, 0.0, -0.05]
 CONFIG = IKConfig(restarts=16, solutions=4)  # few restarts: one small compile
 
 
+def _twice_more(x):
+    """Scene 0's entry appended twice: the unreachable targets' obstacles and start."""
+    return jnp.concatenate([x, jnp.stack([x[0], x[0]])])
+
+
 @pytest.fixture(scope="module")
 def problem(obstacle_env):
-    """Held-out targets, then the two unreachable ones (with scene 0's obstacles and start)."""
+    """Held-out targets, then the two unreachable ones."""
     held = scenes.scene_set(obstacle_env, HELD)
-    extra = lambda x: jnp.concatenate([x, jnp.stack([x[0], x[0]])])  # noqa: E731
     targets = jnp.concatenate([held.info["target"], jnp.asarray([FAR, UNDER_TABLE], jnp.float32)])
-    obstacles = jax.tree.map(extra, held.info["obstacles"])
-    return targets, obstacles, extra(held.physics.ctrl)
+    return targets, jax.tree.map(_twice_more, held.info["obstacles"]), _twice_more(held.physics.ctrl)
 
 
 @pytest.fixture(scope="module")
