@@ -84,7 +84,9 @@ class Checker:
     def free(self, q: np.ndarray) -> np.ndarray:
         """(N, nq) → (N,) bool: the configurations that keep the margin."""
         n = len(q)
-        size = max(16, 1 << (n - 1).bit_length())  # a few batch sizes, a few compiles
+        # a few batch sizes, a few compiles; one configuration on its own (OMPL's
+        # per-state callback) costs half the padded batch's call
+        size = 1 if n == 1 else max(16, 1 << (n - 1).bit_length())
         return np.asarray(self._free(_pad(q, size), self.obstacles))[:n]
 
     def edges(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -103,8 +105,9 @@ class Checker:
         return bool(self.free(np.linspace(a, b, n)).all())
 
 
-def _pad(x: np.ndarray, k: int) -> jax.Array:
-    return jnp.asarray(np.concatenate([x, np.repeat(x[-1:], k - len(x), 0)]) if len(x) < k else x, jnp.float32)
+def _pad(x: np.ndarray, k: int) -> np.ndarray:
+    # NumPy float32: the jitted check takes it as is, where jnp.asarray's cast is a dispatch of its own
+    return np.asarray(np.concatenate([x, np.repeat(x[-1:], k - len(x), 0)]) if len(x) < k else x, np.float32)
 
 
 def _clear(env: Env, margin: float) -> Callable[[jax.Array, dict | None], jax.Array]:

@@ -1,0 +1,332 @@
+"""Joint-space planning with OMPL's planners, the env's collision model as their check.
+
+    plan = plan_path(env, state, OMPLConfig(planner="RRTConnect"))
+    plan = plan_path(env, state, goals=ik_goals)   # any of several goal configurations
+
+OMPL (PyPI `ompl`, its nanobind bindings) searches the joint box; every
+configuration it asks about goes to the batched, jitted `rrt.Checker` (the
+env's capsule distances: obstacles and table by `margin`, the links among
+themselves). A state is one call; a motion is one call too: a
+`MotionValidator` subclass checks the whole straight edge, every
+`resolution` rad including both ends, in one batch, where OMPL's own
+validator would call back once per state along it. OMPL's path simplifier
+then drops the vertices it can, rrt.py's greedy shortcuts cut the corners
+left, and `trajectory.smooth` fits its re-checked B-spline; it all comes
+back as rrt.py's `Plan`.
+
+Planning stops at the first solution or, for the optimizing planners, after
+`improve_motions` motion checks more (a count, not a time, so that a fixed
+seed gives the same plan); always within `time_limit`, after which it is
+"no plan" (`found` False), as it is at once for an invalid start or where
+no goal is clear.
+
+The bindings print nanobind leak warnings at exit for OMPL objects still
+alive then. Every object here lives inside one call and no callback holds
+one (a cycle through C++ would outlive the call), so none is left at exit;
+BIT*'s planner data leaks inside OMPL, so it is never asked for.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from armjax.envs.base import Env, State
+from armjax.planning.rrt import Checker, Plan, PlannerConfig, densify, shortcut
+from armjax.planning.trajectory import SplineConfig, smooth
+
+# by name; each single-threaded (a callback from another thread would need the GIL there)
+PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
+    "RRTConnect": og.RRTConnect,
+    "RRTstar": og.RRTstar,
+    "InformedRRTstar": og.InformedRRTstar,
+    "BITstar": og.BITstar,
+}
+# asymptotically optimal: they improve a first solution until told to stop
+OPTIMIZING = frozenset({"RRTstar", "InformedRRTstar", "BITstar"})
+# OMPL's path simplification before the shortcuts: none; dropping vertices
+# (a few motion checks); or its whole simplifier until nothing improves
+SIMPLIFY = ("none", "reduce", "max")
+
+
+@dataclasses.dataclass(frozen=True)
+class OMPLConfig:
+    planner: str = "RRTConnect"
+    time_limit: float = 1.0  # s of wall clock per plan, then "no plan"
+    # m: as PlannerConfig's (1 cm gave collisions when played, 2 cm none)
+    margin: float = 0.02
+    # rad between the checked configurations of a motion: 0.134 % of the
+    # 14.9 rad extent of the 6-joint box (±3.05 rad each), OMPL's resolution
+    resolution: float = 0.02
+    # rad: the longest edge a tree grows (RRT planners). 20 held-out scenes,
+    # RRTConnect: 0.5 → p50 11 ms, path 2.12 rad; 1 → 7 ms, 2.56; 2 → 5 ms,
+    # 3.73; OMPL's own default (20 % of the extent, 3 rad) → 7 ms, 5.54
+    range: float = 1.0
+    # optimizing planners: motion checks after the first solution before they stop
+    improve_motions: int = 200
+    # BIT*'s samples per batch, one state callback each (OMPL's default 100:
+    # 20 scenes, p50 215 ms; 50: 147 ms, the same path length)
+    batch_samples: int = 50
+    simplify: str = "reduce"
+    # rad: OMPL's path is cut into pieces this long before the greedy
+    # shortcuts, which then cut corners mid-edge too
+    shortcut_spacing: float = 0.5
+    seed: int = 1  # OMPL's seed, > 0 (OMPL takes no 0)
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise ValueError(f"planner={self.planner!r} is not an OMPL planner here; choose one of {sorted(PLANNERS)}")
+        if self.simplify not in SIMPLIFY:
+            raise ValueError(f"simplify={self.simplify!r}; choose one of {SIMPLIFY}")
+        for name in ("time_limit", "resolution", "range", "shortcut_spacing"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
+        if self.margin < 0:
+            raise ValueError(f"margin={self.margin}: must be >= 0")
+        if self.improve_motions < 0:
+            raise ValueError(f"improve_motions={self.improve_motions}: must be >= 0")
+        if self.batch_samples < 1:
+            raise ValueError(f"batch_samples={self.batch_samples}: must be >= 1")
+        if self.seed < 1:
+            raise ValueError(f"seed={self.seed}: OMPL's seed must be >= 1")
+
+
+@dataclasses.dataclass
+class Checks:
+    """What the validity callbacks cost: counts and the seconds spent inside them."""
+
+    states: int = 0  # per-state callbacks (one configuration each)
+    state_seconds: float = 0.0
+    motions: int = 0  # motion callbacks (one batch of configurations each)
+    motion_configurations: int = 0
+    motion_seconds: float = 0.0
+
+    @property
+    def states_per_second(self) -> float:
+        """Per-state callbacks per second spent in them."""
+        return self.states / self.state_seconds if self.state_seconds else math.nan
+
+    @property
+    def configurations_per_second(self) -> float:
+        """Configurations checked per second of callback, states and motions together."""
+        seconds = self.state_seconds + self.motion_seconds
+        return (self.states + self.motion_configurations) / seconds if seconds else math.nan
+
+    def add(self, other: Checks) -> None:
+        for f in dataclasses.fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
+
+
+class _Motions(ob.MotionValidator):
+    """OMPL's motion check as one batched call: `check(a, b)` on the edge's end configurations."""
+
+    def __init__(self, si: ob.SpaceInformation, check: Callable[[np.ndarray, np.ndarray], bool], n: int):
+        super().__init__(si)
+        # no reference to `si` here: it holds this validator, and a cycle through C++ would leak
+        self._check = check
+        self._n = n
+
+    def checkMotion(self, a: ob.State, b: ob.State) -> bool:  # noqa: N802 (OMPL's name)
+        return self._check(np.asarray(a[0 : self._n]), np.asarray(b[0 : self._n]))
+
+
+def _state_check(checker: Checker, n: int, checks: Checks) -> Callable[[ob.State], bool]:
+    def valid(s: ob.State) -> bool:
+        t0 = time.perf_counter()
+        ok = bool(checker.free(np.asarray(s[0:n])[None])[0])
+        checks.states += 1
+        checks.state_seconds += time.perf_counter() - t0
+        return ok
+
+    return valid
+
+
+def _motion_check(checker: Checker, checks: Checks) -> Callable[[np.ndarray, np.ndarray], bool]:
+    resolution = checker.config.resolution
+
+    def motion(a: np.ndarray, b: np.ndarray) -> bool:
+        t0 = time.perf_counter()
+        ok = checker.segment(a, b)  # every `resolution` rad, both ends included
+        checks.motions += 1
+        checks.motion_configurations += max(2, int(math.ceil(np.linalg.norm(b - a) / resolution)) + 1)
+        checks.motion_seconds += time.perf_counter() - t0
+        return ok
+
+    return motion
+
+
+def _space(lo: np.ndarray, hi: np.ndarray) -> ob.RealVectorStateSpace:
+    space = ob.RealVectorStateSpace(len(lo))
+    bounds = ob.RealVectorBounds(len(lo))
+    for i, (a, b) in enumerate(zip(lo, hi)):
+        bounds.setLow(i, float(a))
+        bounds.setHigh(i, float(b))
+    space.setBounds(bounds)
+    return space
+
+
+def _state(space: ob.RealVectorStateSpace, q: np.ndarray) -> ob.State:
+    s = space.allocState()
+    s[0 : len(q)] = [float(x) for x in q]
+    return s
+
+
+def _seed(seed: int) -> None:
+    """OMPL's seed for the samplers allocated next. OMPL logs an error when a seed
+    follows earlier sampling, yet the planners made afterwards draw the same
+    sequence again (tests/test_planners.py), which is all a plan needs; the log
+    is off meanwhile."""
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(seed)
+    finally:
+        ou.setLogLevel(level)
+
+
+def _planner(si: ob.SpaceInformation, config: OMPLConfig) -> ob.Planner:
+    planner = PLANNERS[config.planner](si)
+    if hasattr(planner, "setRange"):
+        planner.setRange(config.range)
+    if hasattr(planner, "setSamplesPerBatch"):
+        planner.setSamplesPerBatch(config.batch_samples)
+    return planner
+
+
+def _until(deadline: float, checks: Checks, motions: float = math.inf) -> ob.PlannerTerminationCondition:
+    """Stop at the deadline (perf_counter seconds) or after `motions` motion checks in all."""
+    return ob.PlannerTerminationCondition(lambda: time.perf_counter() >= deadline or checks.motions >= motions)
+
+
+def _objective(si: ob.SpaceInformation) -> ob.PathLengthOptimizationObjective:
+    """Joint-space path length, satisfied by any solution: an optimizing planner's
+    first solve stops at its first path (the improving solve lowers the bar)."""
+    objective = ob.PathLengthOptimizationObjective(si)
+    objective.setCostThreshold(ob.Cost(math.inf))
+    return objective
+
+
+def _setup(checker: Checker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+           config: OMPLConfig, checks: Checks) -> og.SimpleSetup:
+    """A SimpleSetup ready to solve: space, checks at `resolution`, start, goal states, planner."""
+    n = len(start)
+    space = _space(lo, hi)
+    setup = og.SimpleSetup(space)
+    setup.setStateValidityChecker(_state_check(checker, n, checks))
+    si = setup.getSpaceInformation()
+    # OMPL's own motion checks (none here but the simplifier's) at the same spacing
+    si.setStateValidityCheckingResolution(config.resolution / space.getMaximumExtent())
+    si.setMotionValidator(_Motions(si, _motion_check(checker, checks), n))
+    setup.setStartState(_state(space, start))
+    goal = ob.GoalStates(si)
+    for g in goals:
+        goal.addState(_state(space, g))
+    setup.setGoal(goal)
+    setup.setPlanner(_planner(si, config))
+    setup.setOptimizationObjective(_objective(si))
+    return setup
+
+
+def _vertices(setup: og.SimpleSetup, n: int) -> list[np.ndarray] | None:
+    """The configurations of the setup's exact solution path, None if it has none."""
+    if not setup.haveExactSolutionPath():
+        return None
+    return [np.asarray(s[0:n]) for s in setup.getSolutionPath().getStates()]
+
+
+def _simplify(setup: og.SimpleSetup, path: list[np.ndarray], how: str) -> list[np.ndarray]:
+    """The path through OMPL's simplifier (its motion checks are ours): `how` in SIMPLIFY."""
+    if how == "none":
+        return path
+    geometric = og.PathGeometric(setup.getSpaceInformation(), [_state(setup.getStateSpace(), q) for q in path])
+    simplifier = setup.getPathSimplifier()
+    if how == "reduce":
+        simplifier.reduceVertices(geometric)
+    else:
+        simplifier.simplifyMax(geometric)
+    return [np.asarray(s[0 : len(path[0])]) for s in geometric.getStates()]
+
+
+def _length(path: list[np.ndarray]) -> float:
+    return float(np.linalg.norm(np.diff(np.asarray(path), axis=0), axis=1).sum())
+
+
+def _improve(setup: og.SimpleSetup, first: list[np.ndarray], checks: Checks, motions: float,
+             deadline: float) -> list[np.ndarray]:
+    """A second solve of an optimizing planner on its kept tree, where no cost suffices,
+    until `motions` motion checks in all: its path where shorter than `first`."""
+    # OMPL ranks a solution that met the objective's bar (the first, any cost)
+    # above every later one, so the first goes before the planner improves it
+    setup.getProblemDefinition().clearSolutionPaths()
+    setup.getOptimizationObjective().setCostThreshold(ob.Cost(0.0))
+    setup.solve(_until(deadline, checks, motions))
+    better = _vertices(setup, len(first[0]))
+    return better if better is not None and _length(better) < _length(first) else first
+
+
+def _clear_goals(checker: Checker, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The goals (G, nq) inside the joint box that keep the margin."""
+    goals = goals[np.all((goals >= lo) & (goals <= hi), axis=1)]
+    return goals[checker.free(goals)] if len(goals) else goals
+
+
+def solve(checker: Checker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+          config: OMPLConfig = OMPLConfig(), checks: Checks | None = None) -> list[np.ndarray] | None:
+    """OMPL's path (its vertices, simplified) from `start` to one of `goals` (G, nq)
+    in the box [lo, hi], or None: no clear goal, an invalid start, or nothing within
+    the time limit."""
+    t0 = time.perf_counter()
+    checks = Checks() if checks is None else checks
+    goals = _clear_goals(checker, np.atleast_2d(np.asarray(goals, np.float64)), lo, hi)
+    if len(goals) == 0 or not checker.free(np.asarray(start)[None])[0]:
+        return None
+    _seed(config.seed)
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_WARN)  # OMPL's progress lines are INFO
+    try:
+        setup = _setup(checker, start, goals, lo, hi, config, checks)
+        deadline = t0 + config.time_limit
+        setup.solve(_until(deadline, checks))
+        path = _vertices(setup, len(start))
+        if path is not None and config.planner in OPTIMIZING and config.improve_motions:
+            path = _improve(setup, path, checks, checks.motions + config.improve_motions, deadline)
+        return None if path is None else _simplify(setup, path, config.simplify)
+    finally:
+        ou.setLogLevel(level)
+
+
+def _scene(state: State, goals: np.ndarray | None) -> tuple[Any, np.ndarray, np.ndarray]:
+    """The scene's obstacles, start (its commanded configuration) and goals (G, nq)."""
+    start = np.asarray(state.physics.ctrl, np.float64)
+    goals = state.info["goal_qpos"] if goals is None else goals
+    return state.info.get("obstacles"), start, np.atleast_2d(np.asarray(goals, np.float64))
+
+
+def plan_path(env: Env, state: State, config: OMPLConfig = OMPLConfig(), goals: np.ndarray | None = None,
+              spline: SplineConfig = SplineConfig(), checks: Checks | None = None) -> Plan:
+    """A clear path from the commanded configuration of one env `state` to the first
+    reachable of `goals` (G, nq; default the scene's goal configuration): OMPL's path,
+    shortcut and smoothed. `iterations` counts its motion checks, `nodes` its state
+    checks; `checks` (where given) accumulates what they cost."""
+    t0 = time.perf_counter()
+    obstacles, start, goals = _scene(state, goals)
+    checker = Checker(env, obstacles, PlannerConfig(margin=config.margin, resolution=config.resolution))
+    lo, hi = np.asarray(env.joint_low, np.float64), np.asarray(env.joint_high, np.float64)
+    counted = Checks()
+    vertices = solve(checker, start, goals, lo, hi, config, counted)
+    if checks is not None:
+        checks.add(counted)
+    if vertices is None:
+        empty = np.zeros((0, len(start)))
+        return Plan(False, empty, empty, counted.motions, counted.states, time.perf_counter() - t0, False)
+    waypoints = shortcut(checker, list(densify(np.asarray(vertices), config.shortcut_spacing)))
+    path, smoothed = smooth(checker, waypoints, spline)
+    return Plan(True, path, waypoints, counted.motions, counted.states, time.perf_counter() - t0, smoothed)
