@@ -10,8 +10,12 @@ from armjax import envs, geometry, kinematics, physics
 from armjax.mjcf import load_model
 
 
-def test_auto_resolves_to_mujoco_on_cpu():
-    assert physics.resolve("auto") == ("mujoco" if jax.default_backend() == "cpu" else "mjx")
+def test_auto_resolves_to_chain_on_cpu_where_it_can():
+    cpu = jax.default_backend() == "cpu"
+    assert physics.resolve("auto") == ("chain" if cpu else "mjx")
+    model = physics.prepare_model(load_model("scene_reach"), constraints=True)  # joint limits: a constraint
+    assert physics.resolve("auto", model) == ("mujoco" if cpu else "mjx")
+    assert envs.make("arm_reach").physics.name == ("chain" if cpu else "mjx")
 
 
 def test_unknown_backend_is_a_clear_error():

@@ -343,7 +343,7 @@ def test_obstacle_preset_scales_with_the_backend():
     mjx = compose(["env=arm_reach_obstacles", "physics=mjx"])
     assert (cpu["ppo"]["num_envs"], float(cpu["total_env_steps"])) == (1024, 30e6)
     assert (mjx["ppo"]["num_envs"], float(mjx["total_env_steps"])) == (2048, 60e6)
-    auto = compose(["env=arm_reach_obstacles"])  # this CPU: the MuJoCo C figures
+    auto = compose(["env=arm_reach_obstacles"])  # this CPU: chain, with the CPU figures
     assert auto["ppo"]["num_envs"] == 1024
     assert compose(["env=arm_reach_obstacles", "physics=mjx", "ppo.num_envs=64"])["ppo"]["num_envs"] == 64
 

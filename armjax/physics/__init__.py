@@ -14,13 +14,22 @@ from armjax.physics.base import Physics, prepare_model, substeps
 BACKENDS = ("mujoco", "mjx", "chain", "auto")
 
 
-def resolve(name: str) -> str:
-    """`auto` → `mjx` on an accelerator, `mujoco` on the CPU."""
+def resolve(name: str, model: mujoco.MjModel | None = None) -> str:
+    """`auto` → `mjx` on an accelerator; on the CPU `chain` where it can
+    simulate `model` (prepared; None: the shipped arms, which it can), else
+    `mujoco`. `chain` is the faster CPU backend, host call and all
+    (benchmarks/results/choices.md); on a GPU it is not yet measured."""
     if name not in BACKENDS:
         raise ValueError(f"unknown physics backend {name!r}; choose one of {BACKENDS}")
-    if name == "auto":
-        return "mujoco" if jax.default_backend() == "cpu" else "mjx"
-    return name
+    if name != "auto":
+        return name
+    if jax.default_backend() != "cpu":
+        return "mjx"
+    if model is None:
+        return "chain"
+    from armjax.physics.chain import supports
+
+    return "chain" if supports(model) is None else "mujoco"
 
 
 def make(
@@ -32,8 +41,8 @@ def make(
     nthread: int = 0,
 ) -> Physics:
     """Builds a backend over a copy of `model` prepared for learning."""
-    name = resolve(name)
     model = prepare_model(model, constraints=constraints)
+    name = resolve(name, model)
     n = substeps(model, ctrl_dt)
     if name == "mujoco":
         from armjax.physics.mujoco_batch import MujocoBatchPhysics
