@@ -41,7 +41,7 @@ from ompl import util as ou
 
 from armjax.envs.base import Env, State
 from armjax.planning.rrt import Checker, Plan, PlannerConfig, densify, shortcut
-from armjax.planning.trajectory import SplineConfig, smooth
+from armjax.planning.trajectory import Smoothed, SplineConfig, TimingConfig, Trajectory, smooth, timed
 
 # by name; each single-threaded (a callback from another thread would need the GIL there)
 PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
@@ -76,6 +76,10 @@ class OMPLConfig:
     # 20 scenes, p50 215 ms; 50: 147 ms, the same path length)
     batch_samples: int = 50
     simplify: str = "reduce"
+    # configurations per checker call (BoundedChecker): a longer motion takes
+    # several, coarse to fine, stopping at the first collision (64: a `range`
+    # edge in one call)
+    motion_batch: int = 64
     # rad: OMPL's path is cut into pieces this long before the greedy
     # shortcuts, which then cut corners mid-edge too
     shortcut_spacing: float = 0.5
@@ -93,6 +97,8 @@ class OMPLConfig:
             raise ValueError(f"margin={self.margin}: must be >= 0")
         if self.improve_motions < 0:
             raise ValueError(f"improve_motions={self.improve_motions}: must be >= 0")
+        if self.motion_batch < 16 or self.motion_batch & (self.motion_batch - 1):
+            raise ValueError(f"motion_batch={self.motion_batch}: must be a power of two >= 16 (the checker's sizes)")
         if self.batch_samples < 1:
             raise ValueError(f"batch_samples={self.batch_samples}: must be >= 1")
         if self.seed < 1:
@@ -149,14 +155,54 @@ def _state_check(checker: Checker, n: int, checks: Checks) -> Callable[[ob.State
     return valid
 
 
-def _motion_check(checker: Checker, checks: Checks) -> Callable[[np.ndarray, np.ndarray], bool]:
-    resolution = checker.config.resolution
+def _edge(a: np.ndarray, b: np.ndarray, resolution: float, chunk: int) -> list[np.ndarray]:
+    """The configurations every `resolution` rad from a to b (both included), in
+    batches of at most `chunk`, coarse to fine: the first batch spans the whole
+    edge every few points, so a blocked edge mostly fails on its first call."""
+    n = max(2, int(math.ceil(np.linalg.norm(b - a) / resolution)) + 1)
+    points = np.linspace(a, b, n)
+    stride = int(math.ceil(n / chunk))
+    return [points[k::stride] for k in range(stride)]
 
+
+class BoundedChecker(Checker):
+    """rrt.Checker whose calls never take more than `chunk` configurations, so that the
+    jitted check compiles for a handful of sizes (1, 16, ..., chunk) once per env and
+    margin, where a first plan would otherwise compile every size its long segments
+    need: longer batches go in chunks, a straight segment coarse to fine, stopping at
+    the first collision."""
+
+    def __init__(self, env: Env, obstacles: dict | None, config: PlannerConfig, chunk: int = 64):
+        super().__init__(env, obstacles, config)
+        self.chunk = chunk
+
+    def free(self, q: np.ndarray) -> np.ndarray:
+        if len(q) <= self.chunk:
+            return super().free(q)
+        return np.concatenate([super(BoundedChecker, self).free(q[i : i + self.chunk])
+                               for i in range(0, len(q), self.chunk)])
+
+    def segment(self, a: np.ndarray, b: np.ndarray) -> bool:
+        return all(self.free(batch).all() for batch in _edge(a, b, self.config.resolution, self.chunk))
+
+    def warm(self, nq: int) -> None:
+        """Compile every size it calls (a first plan would spend its time limit compiling)."""
+        size = 1
+        while size <= self.chunk:
+            self.free(np.zeros((size, nq)))
+            size = 16 if size == 1 else size * 2
+
+
+def _motion_check(checker: BoundedChecker, checks: Checks) -> Callable[[np.ndarray, np.ndarray], bool]:
     def motion(a: np.ndarray, b: np.ndarray) -> bool:
         t0 = time.perf_counter()
-        ok = checker.segment(a, b)  # every `resolution` rad, both ends included
+        ok = True
+        for batch in _edge(a, b, checker.config.resolution, checker.chunk):
+            checks.motion_configurations += len(batch)
+            if not checker.free(batch).all():
+                ok = False
+                break
         checks.motions += 1
-        checks.motion_configurations += max(2, int(math.ceil(np.linalg.norm(b - a) / resolution)) + 1)
         checks.motion_seconds += time.perf_counter() - t0
         return ok
 
@@ -214,7 +260,7 @@ def _objective(si: ob.SpaceInformation) -> ob.PathLengthOptimizationObjective:
     return objective
 
 
-def _setup(checker: Checker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+def _setup(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
            config: OMPLConfig, checks: Checks) -> og.SimpleSetup:
     """A SimpleSetup ready to solve: space, checks at `resolution`, start, goal states, planner."""
     n = len(start)
@@ -278,22 +324,22 @@ def _clear_goals(checker: Checker, goals: np.ndarray, lo: np.ndarray, hi: np.nda
     return goals[checker.free(goals)] if len(goals) else goals
 
 
-def solve(checker: Checker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+def solve(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
           config: OMPLConfig = OMPLConfig(), checks: Checks | None = None) -> list[np.ndarray] | None:
     """OMPL's path (its vertices, simplified) from `start` to one of `goals` (G, nq)
     in the box [lo, hi], or None: no clear goal, an invalid start, or nothing within
     the time limit."""
-    t0 = time.perf_counter()
     checks = Checks() if checks is None else checks
     goals = _clear_goals(checker, np.atleast_2d(np.asarray(goals, np.float64)), lo, hi)
     if len(goals) == 0 or not checker.free(np.asarray(start)[None])[0]:
         return None
+    checker.warm(len(start))
     _seed(config.seed)
     level = ou.getLogLevel()
     ou.setLogLevel(ou.LOG_WARN)  # OMPL's progress lines are INFO
     try:
         setup = _setup(checker, start, goals, lo, hi, config, checks)
-        deadline = t0 + config.time_limit
+        deadline = time.perf_counter() + config.time_limit
         setup.solve(_until(deadline, checks))
         path = _vertices(setup, len(start))
         if path is not None and config.planner in OPTIMIZING and config.improve_motions:
@@ -310,15 +356,13 @@ def _scene(state: State, goals: np.ndarray | None) -> tuple[Any, np.ndarray, np.
     return state.info.get("obstacles"), start, np.atleast_2d(np.asarray(goals, np.float64))
 
 
-def plan_path(env: Env, state: State, config: OMPLConfig = OMPLConfig(), goals: np.ndarray | None = None,
-              spline: SplineConfig = SplineConfig(), checks: Checks | None = None) -> Plan:
-    """A clear path from the commanded configuration of one env `state` to the first
-    reachable of `goals` (G, nq; default the scene's goal configuration): OMPL's path,
-    shortcut and smoothed. `iterations` counts its motion checks, `nodes` its state
-    checks; `checks` (where given) accumulates what they cost."""
+def _plan(env: Env, state: State, config: OMPLConfig, goals: np.ndarray | None, spline: SplineConfig,
+          checks: Checks | None) -> tuple[Plan, Smoothed | None]:
+    """plan_path's plan, and the smoothed path it came from (None without a plan)."""
     t0 = time.perf_counter()
     obstacles, start, goals = _scene(state, goals)
-    checker = Checker(env, obstacles, PlannerConfig(margin=config.margin, resolution=config.resolution))
+    checker = BoundedChecker(env, obstacles, PlannerConfig(margin=config.margin, resolution=config.resolution),
+                             config.motion_batch)
     lo, hi = np.asarray(env.joint_low, np.float64), np.asarray(env.joint_high, np.float64)
     counted = Checks()
     vertices = solve(checker, start, goals, lo, hi, config, counted)
@@ -326,7 +370,27 @@ def plan_path(env: Env, state: State, config: OMPLConfig = OMPLConfig(), goals: 
         checks.add(counted)
     if vertices is None:
         empty = np.zeros((0, len(start)))
-        return Plan(False, empty, empty, counted.motions, counted.states, time.perf_counter() - t0, False)
+        return Plan(False, empty, empty, counted.motions, counted.states, time.perf_counter() - t0, False), None
     waypoints = shortcut(checker, list(densify(np.asarray(vertices), config.shortcut_spacing)))
-    path, smoothed = smooth(checker, waypoints, spline)
-    return Plan(True, path, waypoints, counted.motions, counted.states, time.perf_counter() - t0, smoothed)
+    smoothed = smooth(checker, waypoints, spline)
+    plan = Plan(True, smoothed.path, waypoints, counted.motions, counted.states, time.perf_counter() - t0,
+                smoothed.smoothed)
+    return plan, smoothed
+
+
+def plan_path(env: Env, state: State, config: OMPLConfig = OMPLConfig(), goals: np.ndarray | None = None,
+              spline: SplineConfig = SplineConfig(), checks: Checks | None = None) -> Plan:
+    """A clear path from the commanded configuration of one env `state` to the first
+    reachable of `goals` (G, nq; default the scene's goal configuration): OMPL's path,
+    shortcut and smoothed. `iterations` counts its motion checks, `nodes` its state
+    checks; `checks` (where given) accumulates what they cost."""
+    return _plan(env, state, config, goals, spline, checks)[0]
+
+
+def plan_trajectory(env: Env, state: State, config: OMPLConfig = OMPLConfig(), goals: np.ndarray | None = None,
+                    spline: SplineConfig = SplineConfig(),
+                    timing: TimingConfig = TimingConfig()) -> tuple[Plan, Trajectory | None]:
+    """plan_path's plan and its time-optimal trajectory at the env's control period
+    (None without a plan): the joint targets of consecutive control steps."""
+    plan, smoothed = _plan(env, state, config, goals, spline, None)
+    return plan, (None if smoothed is None else timed(env, smoothed, timing))

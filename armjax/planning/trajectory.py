@@ -1,8 +1,8 @@
 """Smoothing and timing of planned joint paths: a SciPy B-spline, re-checked, timed by TOPP-RA.
 
-    path, smoothed = smooth(checker, waypoints)     # the spline, or the polyline where it cuts the margin
-    traj = timed(env, plan)                         # q, q', q'' every control period (toppra)
-    actions = to_actions(env, traj)                 # the env's joint-target increments per step
+    smoothed = smooth(checker, waypoints)       # the spline, or the polyline where it cuts the margin
+    traj = timed(env, smoothed)                 # q, q', q'' every control period (toppra)
+    actions = to_actions(env, traj)             # the env's joint-target increments per step
 
 The spline is the one the hand-written `rrt.bspline` evaluates: a clamped
 uniform cubic B-spline whose control points are the shortcut polyline
@@ -14,9 +14,9 @@ fails the polyline stands (`smoothed` False).
 
 TOPP-RA (`toppra`) then finds the fastest timing of that geometric path
 under per-joint velocity and acceleration limits, starting and ending at
-rest. A smoothed path is timed as one C² curve through its checked samples;
-a polyline segment by segment (each straight, so the arm stops at the
-corners, where a curve through them would leave the checked lines).
+rest: the spline itself (C², its derivatives exact), or a polyline segment
+by segment (each straight, so the arm stops at the corners, where a curve
+through them would leave the checked lines).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import toppra.constraint as toppra_constraint
 from scipy.interpolate import BSpline, make_interp_spline
 
 from armjax.envs.base import Env
-from armjax.planning.rrt import Checker, Plan, densify
+from armjax.planning.rrt import Checker, densify
 
 # a point this close to the previous one adds no path (rad)
 _SAME = 1e-9
@@ -66,7 +66,9 @@ class TimingConfig:
     # about 0.4 s (20 control steps), a ramp the position servos follow; a
     # choice for the simulated arm, not a datasheet figure
     acceleration: float = 4.0
-    grid_step: float = 0.02  # rad of path between TOPP-RA's gridpoints (the checker's resolution)
+    # rad of path between TOPP-RA's gridpoints: half the checker's resolution,
+    # where the limits hold between gridpoints to within 6 % (then slowed to them)
+    grid_step: float = 0.01
 
     def __post_init__(self) -> None:
         if not 0 < self.velocity_scale <= 1:
@@ -82,7 +84,7 @@ class Trajectory(NamedTuple):
     qd: np.ndarray  # (T, nq) rad/s
     qdd: np.ndarray  # (T, nq) rad/s²
     dt: float  # s, the control period
-    duration: float  # s, TOPP-RA's time from start to goal (≤ t[-1] < duration + dt)
+    duration: float  # s from start to goal (≤ t[-1] < duration + dt)
 
 
 def clamped_spline(control: np.ndarray, degree: int = 3) -> BSpline:
@@ -100,39 +102,40 @@ def _distinct(points: np.ndarray) -> np.ndarray:
     return points[keep]
 
 
-def smooth(checker: Checker, waypoints: np.ndarray, config: SplineConfig = SplineConfig()) -> tuple[np.ndarray, bool]:
-    """The dense checked path along a spline over `waypoints` (K, nq), and whether it
-    is the spline (True) or the densified polyline, where every spline cut the margin."""
-    resolution = checker.config.resolution
-    polyline = densify(waypoints, resolution)
-    if len(_distinct(waypoints)) < 3:
-        return polyline, False  # a straight segment: nothing to smooth
-    u = np.linspace(0.0, 1.0, config.samples)
-    for spacing in config.spacings:
-        curve = clamped_spline(densify(waypoints, spacing), config.degree)(u)
-        dense = densify(curve, resolution)
-        if checker.free(dense).all():
-            return dense, True
-    return polyline, False
-
-
 def _chord(points: np.ndarray) -> np.ndarray:
     """Cumulative distance along the points, from 0."""
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
 
-def curves(plan: Plan) -> list[BSpline]:
-    """The geometric path of a found plan as pieces parametrised by length (rad): one
-    C² cubic through the checked samples of a smoothed path (they lie on a smooth
-    curve, at most the checker's resolution apart), else each straight segment of
-    the polyline on its own."""
-    if plan.smoothed:
-        points = _distinct(plan.path)
-        if len(points) >= 4:
-            return [make_interp_spline(_chord(points), points, k=3)]
-    points = _distinct(plan.waypoints if len(plan.waypoints) else plan.path)
-    return [make_interp_spline([0.0, np.linalg.norm(b - a)], np.stack([a, b]), k=1)
-            for a, b in zip(points[:-1], points[1:])]
+class Smoothed(NamedTuple):
+    path: np.ndarray  # (M, nq) the checked configurations, at most the checker's resolution apart
+    smoothed: bool  # the spline; False: the densified polyline (every spline cut the margin)
+    pieces: list[BSpline]  # the geometric path to time: the spline, else each straight segment
+
+
+def _segments(points: np.ndarray) -> list[BSpline]:
+    """Each straight segment between consecutive distinct points, as a degree-1 spline."""
+    points = _distinct(points)
+    return [make_interp_spline([0.0, 1.0], np.stack([a, b]), k=1) for a, b in zip(points[:-1], points[1:])]
+
+
+def smooth(checker: Checker, waypoints: np.ndarray, config: SplineConfig = SplineConfig()) -> Smoothed:
+    """A spline over `waypoints` (K, nq) whose samples, densified to the checker's
+    resolution, keep the margin; the polyline where every spline tried cuts it.
+
+    The check covers the chords between consecutive curve samples (about 0.015 rad
+    apart on a 3 rad path), which the cubic leaves by far less than a millimetre."""
+    resolution = checker.config.resolution
+    polyline = Smoothed(densify(waypoints, resolution), False, _segments(waypoints))
+    if len(_distinct(waypoints)) < 3:
+        return polyline  # a straight segment: nothing to smooth
+    u = np.linspace(0.0, 1.0, config.samples)
+    for spacing in config.spacings:
+        curve = clamped_spline(densify(waypoints, spacing), config.degree)
+        dense = densify(curve(u), resolution)
+        if checker.free(dense).all():
+            return Smoothed(dense, True, [curve])
+    return polyline
 
 
 class _Path(toppra.interpolator.AbstractGeometricPath):
@@ -158,14 +161,24 @@ class _Path(toppra.interpolator.AbstractGeometricPath):
         return self.curve.t, self.curve.c
 
 
+def _gridpoints(path: _Path, step: float, samples: int = 512) -> np.ndarray:
+    """Path parameters about `step` rad of path apart (the parameter's speed varies)."""
+    lo, hi = path.path_interval
+    u = np.linspace(lo, hi, samples)
+    length = _chord(path(u))
+    n = max(8, int(math.ceil(length[-1] / step)) + 1)
+    grid = np.interp(np.linspace(0.0, length[-1], n), length, u)
+    grid[0], grid[-1] = lo, hi
+    return grid
+
+
 def time_piece(curve: BSpline, velocity: np.ndarray, acceleration: np.ndarray,
                grid_step: float) -> toppra.ParametrizeConstAccel:
     """TOPP-RA's fastest rest-to-rest timing of one piece under |q'| ≤ velocity and
     |q''| ≤ acceleration (per joint); the constant-acceleration parametrisation, exact
     between its gridpoints (a spline fit through them could overshoot the limits)."""
     path = _Path(curve)
-    lo, hi = path.path_interval
-    grid = np.linspace(lo, hi, max(8, int(math.ceil((hi - lo) / grid_step)) + 1))
+    grid = _gridpoints(path, grid_step)
     limits = [toppra_constraint.JointVelocityConstraint(np.stack([-velocity, velocity], 1)),
               toppra_constraint.JointAccelerationConstraint(np.stack([-acceleration, acceleration], 1))]
     instance = toppra_algorithm.TOPPRA(limits, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
@@ -175,48 +188,66 @@ def time_piece(curve: BSpline, velocity: np.ndarray, acceleration: np.ndarray,
     return timed_piece
 
 
-def _sample(pieces: list[toppra.ParametrizeConstAccel], dt: float) -> tuple[np.ndarray, ...]:
-    """t, q, q', q'' every dt over the pieces played one after the other."""
+def _evaluate(pieces: list[toppra.ParametrizeConstAccel], tau: np.ndarray) -> list[np.ndarray]:
+    """q, q', q'' at the times `tau` of the pieces played one after the other; past the
+    end the arm holds the goal at rest."""
     starts = np.concatenate([[0.0], np.cumsum([p.duration for p in pieces])])
-    duration = float(starts[-1])
-    t = np.arange(int(math.ceil(duration / dt - 1e-9)) + 1) * dt
-    which = np.clip(np.searchsorted(starts, np.minimum(t, duration), side="right") - 1, 0, len(pieces) - 1)
-    out = [np.zeros((len(t), pieces[0].dof)) for _ in range(3)]
+    which = np.clip(np.searchsorted(starts, tau, side="right") - 1, 0, len(pieces) - 1)
+    out = [np.zeros((len(tau), pieces[0].dof)) for _ in range(3)]
     for i, piece in enumerate(pieces):
         sel = which == i
-        local = np.clip(np.minimum(t[sel], duration) - starts[i], 0.0, piece.duration)
+        local = np.clip(tau[sel] - starts[i], 0.0, piece.duration)
         for order in range(3):
             out[order][sel] = piece(local, order)
-    # past the end (the last step's remainder) the arm holds the goal at rest
-    after = t >= duration
+    after = tau >= starts[-1]
     out[0][after] = pieces[-1](np.array([pieces[-1].duration]))[0]
     out[1][after] = out[2][after] = 0.0
-    return t, *out
+    return out
+
+
+def _slowdown(pieces: list[toppra.ParametrizeConstAccel], velocity: np.ndarray, acceleration: np.ndarray,
+              step: float) -> float:
+    """How much slower (≥ 1) the pieces must play to keep both limits everywhere.
+
+    TOPP-RA holds them at its gridpoints; between them the path's curvature
+    changes under a constant path acceleration, and near a rounded corner q''
+    overshoots (by up to 85 % at a 0.02 rad grid, 6 % at 0.01). Played k times
+    slower, velocities scale by 1/k and accelerations by 1/k², so the worst
+    ratio on a fine time grid sets k."""
+    duration = sum(p.duration for p in pieces)
+    tau = np.linspace(0.0, duration, max(2, int(math.ceil(duration / step)) + 1))
+    _, qd, qdd = _evaluate(pieces, tau)
+    ratio_v = np.max(np.abs(qd) / velocity)
+    ratio_a = np.max(np.abs(qdd) / acceleration)
+    return float(max(1.0, ratio_v, math.sqrt(ratio_a)))
 
 
 def time_optimal(pieces: list[BSpline], velocity: np.ndarray, acceleration: np.ndarray, dt: float,
                  grid_step: float = TimingConfig.grid_step) -> Trajectory:
-    """The pieces timed one after the other (each from rest to rest), sampled every `dt`."""
+    """The pieces timed one after the other (each from rest to rest) within the limits,
+    sampled every `dt`."""
     if not pieces:
         raise ValueError("no path to time: the plan has no pieces")
     velocity, acceleration = (np.asarray(x, np.float64) for x in (velocity, acceleration))
     timed_pieces = [time_piece(c, velocity, acceleration, grid_step) for c in pieces]
-    t, q, qd, qdd = _sample(timed_pieces, dt)
-    return Trajectory(t, q, qd, qdd, dt, float(sum(p.duration for p in timed_pieces)))
+    slow = _slowdown(timed_pieces, velocity, acceleration, dt / 8)
+    duration = slow * sum(p.duration for p in timed_pieces)
+    t = np.arange(int(math.ceil(duration / dt - 1e-9)) + 1) * dt
+    q, qd, qdd = _evaluate(timed_pieces, np.minimum(t, duration) / slow)
+    return Trajectory(t, q, qd / slow, qdd / slow**2, dt, duration)
 
 
-def timed(env: Env, plan: Plan, config: TimingConfig = TimingConfig()) -> Trajectory:
-    """A found plan's time-optimal trajectory under the env's velocity limits (× the
-    config's scale) and the config's acceleration, sampled every control period."""
-    if not plan.found:
-        raise ValueError("the plan found no path: there is nothing to time")
+def timed(env: Env, smoothed: Smoothed, config: TimingConfig = TimingConfig()) -> Trajectory:
+    """The time-optimal trajectory along a smoothed path under the env's velocity
+    limits (× the config's scale) and the config's acceleration, sampled every
+    control period; where start and goal coincide, the one configuration at rest."""
+    dt = env.config.ctrl_dt
+    if not smoothed.pieces:
+        q = smoothed.path[:1]
+        return Trajectory(np.zeros(1), q, np.zeros_like(q), np.zeros_like(q), dt, 0.0)
     velocity = np.asarray(env.config.velocity_limits, np.float64) * config.velocity_scale
     acceleration = np.full(len(velocity), config.acceleration)
-    pieces = curves(plan)
-    if not pieces:  # start and goal coincide: hold still
-        q = plan.path[:1]
-        return Trajectory(np.zeros(1), q, np.zeros_like(q), np.zeros_like(q), env.config.ctrl_dt, 0.0)
-    return time_optimal(pieces, velocity, acceleration, env.config.ctrl_dt, config.grid_step)
+    return time_optimal(smoothed.pieces, velocity, acceleration, dt, config.grid_step)
 
 
 def to_actions(env: Env, trajectory: Trajectory) -> np.ndarray:
