@@ -30,8 +30,12 @@ def _quat_z_to(direction: np.ndarray) -> np.ndarray:
 class SceneRenderer:
     """Renders frames of the reach scene for given joint angles, target and obstacles."""
 
-    def __init__(self, model: mujoco.MjModel, width: int = 480, height: int = 360, camera: str = "front"):
+    def __init__(self, model: mujoco.MjModel, width: int = 480, height: int = 360, camera: str = "front",
+                 fast: bool = False):
         self.model = model
+        # fast: no shadows or reflections, about 4x the frame rate of software
+        # (CPU) OpenGL, where each of those is an extra pass over the scene
+        self.fast = fast
         # the scene's obstacle bodies: obstacle_0, obstacle_1, ...
         self.slots = sum(model.body(i).name.startswith("obstacle_") for i in range(model.nbody))
         self.data = mujoco.MjData(model)
@@ -64,17 +68,22 @@ class SceneRenderer:
         self.data.qpos[:] = qpos
         mujoco.mj_forward(self.model, self.data)
         self.renderer.update_scene(self.data, camera=self.camera)
+        if self.fast:
+            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+                self.renderer.scene.flags[flag] = False
         return self.renderer.render()
 
 
-def render_policy_video(run: Run, path: Path, episodes: int = 4, seed: int = 0, fps: int | None = None) -> Path:
-    """Deterministic rollouts of a trained run (`armjax.artifacts.Run`) to an mp4."""
+def render_policy_video(run: Run, path: Path, episodes: int = 4, seed: int = 0, fps: int | None = None,
+                        fast: bool = False) -> Path:
+    """Deterministic rollouts of a trained run (`armjax.artifacts.Run`) to an mp4
+    (`fast`: without shadows and reflections)."""
     env = run.env
     act = make_actor(run.trainer, run.params, run.obs_stats, deterministic=True)
     out, trace = jax.jit(lambda k: rollout_episodes(env, act, k, episodes, record=True))(jax.random.PRNGKey(seed))
     trace = jax.device_get(trace)
     out = jax.device_get(out)
-    renderer = SceneRenderer(env.model)
+    renderer = SceneRenderer(env.model, fast=fast)
     frames = []
     for e in range(episodes):
         obstacles = None if trace["obstacles"] is None else {k: v[e] for k, v in trace["obstacles"].items()}

@@ -169,11 +169,11 @@ def test_bad_cli_input_fails_with_one_clear_message(tmp_path, args, message):
 def test_evaluate_cli_and_video(reference_run, tmp_path):
     runs, _ = reference_run
     video = tmp_path / "full.mp4"
-    cmd = [sys.executable, "-m", "armjax", "evaluate", str(runs / "full"), "episodes=8", "--video", str(video),
-           "--video-episodes", "1"]
+    cmd = [sys.executable, "-m", "armjax", "evaluate", str(runs / "full"), "episodes=16", "--video", str(video),
+           "--video-episodes", "1", "--fast-render"]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     result = json.loads(out.stdout[: out.stdout.rindex("}") + 1])
-    assert result["deterministic"]["episodes"] == 8
+    assert result["deterministic"]["episodes"] == 16
     assert video.stat().st_size > 1000
     assert "os.fork" not in out.stderr
     bad = subprocess.run([sys.executable, "-m", "armjax", "evaluate", str(tmp_path / "nope")], capture_output=True, text=True)

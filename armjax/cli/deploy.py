@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from armjax import deploy, scenes
-from armjax.artifacts import load_run
+from armjax.cli.runs import load
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     try:
-        run = load_run(args.run_dir)
+        run = load(args.run_dir)
         if args.command == "export":
             path = deploy.export_onnx(run, args.output or args.run_dir / "policy.onnx")
             obs = np.asarray(scenes.scene_set(run.env, args.check_episodes).obs)

@@ -1,6 +1,6 @@
 """Evaluate a trained run: success, collisions, final distance over fresh episodes.
 
-    python -m armjax evaluate runs/<name> [episodes=1000] [seed=12345] [--video out.mp4]
+    python -m armjax evaluate runs/<name> [episodes=1000] [seed=12345] [--video out.mp4 [--fast-render]]
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import jax
 
-from armjax.artifacts import load_run
+from armjax.cli.runs import load
 from armjax.evaluate import evaluate
 from armjax.render import render_policy_video
 
@@ -24,6 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("overrides", nargs="*", help="episodes=N seed=S")
     p.add_argument("--video", type=Path, default=None, help="write an mp4 of deterministic rollouts")
     p.add_argument("--video-episodes", type=int, default=4)
+    p.add_argument("--fast-render", action="store_true", help="no shadows or reflections (about 4x faster on a CPU)")
     args = p.parse_args(argv)
 
     opts = {"episodes": 1000, "seed": 12345}
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--video-episodes={args.video_episodes}: must be >= 1")
 
     try:
-        run = load_run(args.run_dir)
+        run = load(args.run_dir)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -49,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
                       jax.random.PRNGKey(opts["seed"]), opts["episodes"])
     print(json.dumps(result, indent=2))
     if args.video:
-        render_policy_video(run, args.video, episodes=args.video_episodes, seed=opts["seed"])
+        render_policy_video(run, args.video, episodes=args.video_episodes, seed=opts["seed"], fast=args.fast_render)
         print(f"wrote {args.video}")
     return 0
 

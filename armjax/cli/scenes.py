@@ -15,7 +15,7 @@ from pathlib import Path
 import yaml
 
 from armjax import scenes
-from armjax.artifacts import load_run
+from armjax.cli.runs import load
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     # stdout carries the JSON alone: whatever the libraries print on the way
     # goes to stderr
     with contextlib.redirect_stdout(sys.stderr):
-        run = load_run(args.run_dir)
+        run = load(args.run_dir)
         env = scenes.env_like(run, **overrides) if overrides else None
         result = scenes.evaluate_run(run, args.episodes, args.seed, not args.stochastic, env)
     print(json.dumps(result, indent=2))
