@@ -208,7 +208,22 @@ def test_no_nanobind_leak_warnings_at_exit():
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "nanobind" not in out.stderr + out.stdout
-    # the control: an OMPL object left at module level is reported, so the check can see one
-    leak = "from ompl import base as ob\nspace = ob.RealVectorStateSpace(2)\n"
+    # the control: a motion validator that holds its SpaceInformation (a cycle
+    # through C++, which planners.py avoids) is reported, so the check can see one
+    leak = textwrap.dedent(
+        """
+        from ompl import base as ob, geometric as og
+
+        class Motions(ob.MotionValidator):
+            def checkMotion(self, a, b):
+                return True
+
+        si = og.SimpleSetup(ob.RealVectorStateSpace(2)).getSpaceInformation()
+        motions = Motions(si)
+        motions.si = si
+        si.setMotionValidator(motions)
+        del si, motions
+        """
+    )
     assert "nanobind: leaked" in subprocess.run([sys.executable, "-c", leak], capture_output=True, text=True,
                                                 timeout=60).stderr
