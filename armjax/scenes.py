@@ -113,11 +113,17 @@ def evaluate_run(
     `armjax.deploy.SafetyConfig` that every command passes through.
     """
     env = run.env if env is None else env
-    act = make_actor(run.trainer, run.params, run.obs_stats, deterministic)
-    if safety is not None:
-        act = filtered_actor(env, act, safety)
+
+    def program(params: Any, obs_stats: Any, scenes: State, key: jax.Array) -> dict[str, jax.Array]:
+        # the parameters are arguments, not constants: two policies of one
+        # shape in one env share the compiled program (and its cache entry)
+        act = make_actor(run.trainer, params, obs_stats, deterministic)
+        if safety is not None:
+            act = filtered_actor(env, act, safety)
+        return play(env, act, scenes, key)
+
     scenes = scene_set(env, episodes, seed)
-    out = jax.jit(lambda s, k: play(env, act, s, k))(scenes, jax.random.PRNGKey(seed + 1))
+    out = jax.jit(program)(run.params, run.obs_stats, scenes, jax.random.PRNGKey(seed + 1))
     return summarize(out, scenes)
 
 

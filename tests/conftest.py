@@ -14,6 +14,21 @@ def pytest_collection_modifyitems(items):
     items.sort(key=lambda item: "test_notebooks.py::test_notebook_executes" not in item.nodeid)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compile_cache(tmp_path_factory):
+    """One JAX compile cache for the whole suite, empty at its start (the
+    suite's time does not depend on what earlier runs left in ~/.cache) and
+    shared by the xdist workers: every training, in process or not, whose
+    config keeps the default `compile_cache` compiles a program another test
+    already compiled from the cache (programs without MuJoCo C's host call)."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    path = root / "jax-cache"
+    path.mkdir(exist_ok=True)
+    os.environ["ARMJAX_COMPILE_CACHE"] = str(path)
+    return str(path)
+
+
 @pytest.fixture(scope="session")
 def reach_env():
     return envs.make("arm_reach", physics="mujoco")

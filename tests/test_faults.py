@@ -23,7 +23,7 @@ from armjax import artifacts, checkpoint, config, runner
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["ppo.num_envs=64", "ppo.rollout_length=8", "ppo.num_minibatches=2", "ppo.num_epochs=1",
          "ppo.hidden=[32,32]", "chunk_iterations=2", "checkpoint_every=2", "eval_episodes=0",
-         "compile_cache=null", "progress=false"]
+         "progress=false"]
 ITERATIONS = 6
 STEPS = f"total_env_steps={64 * 8 * ITERATIONS}"
 EXTENDED = f"total_env_steps={64 * 8 * (ITERATIONS + 2)}"

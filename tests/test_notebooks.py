@@ -16,18 +16,10 @@ def test_there_are_notebooks():
     assert NOTEBOOKS
 
 
-@pytest.fixture(scope="module")
-def compile_cache(tmp_path_factory):
-    # the notebooks share one cache, empty at the start: the suite's time does
-    # not depend on what earlier runs left in ~/.cache
-    return str(tmp_path_factory.mktemp("jax-cache"))
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_executes(path, tmp_path, monkeypatch, compile_cache):
+def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("ARMJAX_NOTEBOOK_FAST", "1")
-    monkeypatch.setenv("ARMJAX_COMPILE_CACHE", compile_cache)
     nb = nbformat.read(path, as_version=4)
     client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
                                      resources={"metadata": {"path": str(tmp_path)}})

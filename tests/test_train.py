@@ -25,15 +25,14 @@ SMALL = [
     "checkpoint_every=2",
     "eval_episodes=16",
     "progress=false",
-    # a program without a host call, so JAX's persistent cache (one per runs
-    # directory) serves the killed and resumed processes: they compile once
+    # a program without a host call, so the suite's compile cache (conftest)
+    # serves the killed and resumed processes: they compile once
     "physics=chain",
 ]
 
 
 def _command(tmp_path, *args) -> list[str]:
-    return [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}",
-            f"compile_cache={tmp_path / 'jax-cache'}", *SMALL, *args]
+    return [sys.executable, str(ROOT / "train.py"), f"runs_dir={tmp_path}", *SMALL, *args]
 
 
 def _train(tmp_path, *args, check=True, **kw):
