@@ -114,13 +114,15 @@ def test_a_fixed_seed_gives_the_same_path(obstacle_env, scene, checker, name):
     start, goal = _ends(scene)
     lo, hi = _box(obstacle_env)
 
-    def path(seed):
-        return np.asarray(planners.solve(checker, start, goal[None], lo, hi, planners.OMPLConfig(planner=name, seed=seed)))
+    def path(seed, runs):
+        config = planners.OMPLConfig(planner=name, seed=seed, runs=runs)
+        return np.asarray(planners.solve(checker, start, goal[None], lo, hi, config))
 
-    first = path(1)
-    assert np.array_equal(first, path(1))
-    other = path(2)
+    first = path(1, 1)
+    assert np.array_equal(first, path(1, 1))
+    other = path(100, 1)
     assert other.shape != first.shape or not np.array_equal(other, first)
+    assert np.array_equal(path(1, 5), path(1, 5))  # the shortest of several runs too
 
 
 def test_trajectory_keeps_the_limits_and_ends_at_rest(obstacle_env, scene):

@@ -6,13 +6,15 @@
 OMPL (PyPI `ompl`, its nanobind bindings) searches the joint box; every
 configuration it asks about goes to the batched, jitted `rrt.Checker` (the
 env's capsule distances: obstacles and table by `margin`, the links among
-themselves). A state is one call; a motion is one call too: a
-`MotionValidator` subclass checks the whole straight edge, every
-`resolution` rad including both ends, in one batch, where OMPL's own
-validator would call back once per state along it. OMPL's path simplifier
-then drops the vertices it can, rrt.py's greedy shortcuts cut the corners
-left, and `trajectory.smooth` fits its re-checked B-spline; it all comes
-back as rrt.py's `Plan`.
+themselves). A state is one call, and a motion one call too where OMPL's
+own validator would call back once per state along it: a `MotionValidator`
+subclass checks the straight edge every `resolution` rad, both ends
+included, in batches of up to `motion_batch` configurations (a `range`-long
+edge in one), coarse to fine. A call costs about the same for 1 or 64
+configurations (XLA:CPU's per-call overhead), so batching is what makes the
+checks cheap. OMPL's path simplifier then drops the vertices it can,
+rrt.py's greedy shortcuts cut the corners left, and `trajectory.smooth`
+fits its re-checked B-spline; it all comes back as rrt.py's `Plan`.
 
 Planning stops at the first solution or, for the optimizing planners, after
 `improve_motions` motion checks more (a count, not a time, so that a fixed
@@ -55,6 +57,7 @@ OPTIMIZING = frozenset({"RRTstar", "InformedRRTstar", "BITstar"})
 # OMPL's path simplification before the shortcuts: none; dropping vertices
 # (a few motion checks); or its whole simplifier until nothing improves
 SIMPLIFY = ("none", "reduce", "max")
+_NEAR_STRAIGHT = 1.1  # × the straight line's length: a path this short ends the runs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,6 +86,13 @@ class OMPLConfig:
     # rad: OMPL's path is cut into pieces this long before the greedy
     # shortcuts, which then cut corners mid-edge too
     shortcut_spacing: float = 0.5
+    # RRTConnect, which stops at its first solution: runs with seeds seed,
+    # seed + 1, ... within the one time limit, the shortest path kept (a first
+    # way round an obstacle may be long, another run's not; the optimizing
+    # planners improve their one run instead, `improve_motions`). 60 held-out
+    # scenes: paths > 85 control steps at half speed, 12 with 1 run, 7 with 3,
+    # 4 with 5 (the hand-written RRT*: 3); p50 9, 19, 30 ms
+    runs: int = 5
     seed: int = 1  # OMPL's seed, > 0 (OMPL takes no 0)
 
     def __post_init__(self) -> None:
@@ -101,6 +111,8 @@ class OMPLConfig:
             raise ValueError(f"motion_batch={self.motion_batch}: must be a power of two >= 16 (the checker's sizes)")
         if self.batch_samples < 1:
             raise ValueError(f"batch_samples={self.batch_samples}: must be >= 1")
+        if self.runs < 1:
+            raise ValueError(f"runs={self.runs}: must be >= 1")
         if self.seed < 1:
             raise ValueError(f"seed={self.seed}: OMPL's seed must be >= 1")
 
@@ -324,22 +336,14 @@ def _clear_goals(checker: Checker, goals: np.ndarray, lo: np.ndarray, hi: np.nda
     return goals[checker.free(goals)] if len(goals) else goals
 
 
-def solve(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-          config: OMPLConfig = OMPLConfig(), checks: Checks | None = None) -> list[np.ndarray] | None:
-    """OMPL's path (its vertices, simplified) from `start` to one of `goals` (G, nq)
-    in the box [lo, hi], or None: no clear goal, an invalid start, or nothing within
-    the time limit."""
-    checks = Checks() if checks is None else checks
-    goals = _clear_goals(checker, np.atleast_2d(np.asarray(goals, np.float64)), lo, hi)
-    if len(goals) == 0 or not checker.free(np.asarray(start)[None])[0]:
-        return None
-    checker.warm(len(start))
-    _seed(config.seed)
+def _run(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+             config: OMPLConfig, checks: Checks, seed: int, deadline: float) -> list[np.ndarray] | None:
+    """One planner run with its own seed until the deadline: its simplified path, or None."""
+    _seed(seed)
     level = ou.getLogLevel()
     ou.setLogLevel(ou.LOG_WARN)  # OMPL's progress lines are INFO
     try:
         setup = _setup(checker, start, goals, lo, hi, config, checks)
-        deadline = time.perf_counter() + config.time_limit
         setup.solve(_until(deadline, checks))
         path = _vertices(setup, len(start))
         if path is not None and config.planner in OPTIMIZING and config.improve_motions:
@@ -347,6 +351,30 @@ def solve(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.
         return None if path is None else _simplify(setup, path, config.simplify)
     finally:
         ou.setLogLevel(level)
+
+
+def solve(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+          config: OMPLConfig = OMPLConfig(), checks: Checks | None = None) -> list[np.ndarray] | None:
+    """OMPL's path (its vertices, simplified; the shortest of `runs`) from
+    `start` to one of `goals` (G, nq) in the box [lo, hi], or None: no clear goal, an
+    invalid start, or nothing within the time limit."""
+    checks = Checks() if checks is None else checks
+    goals = _clear_goals(checker, np.atleast_2d(np.asarray(goals, np.float64)), lo, hi)
+    if len(goals) == 0 or not checker.free(np.asarray(start)[None])[0]:
+        return None
+    checker.warm(len(start))
+    deadline = time.perf_counter() + config.time_limit
+    straight = np.linalg.norm(goals - start, axis=1).min()
+    best = None
+    for run in range(1 if config.planner in OPTIMIZING else config.runs):
+        path = _run(checker, start, goals, lo, hi, config, checks, config.seed + run, deadline)
+        if path is not None and (best is None or _length(path) < _length(best)):
+            best = path
+        # a run that found nothing had the whole time limit; a path within 10 %
+        # of the straight line to the nearest goal leaves little to gain
+        if best is None or time.perf_counter() >= deadline or _length(best) <= _NEAR_STRAIGHT * straight:
+            break
+    return best
 
 
 def _scene(state: State, goals: np.ndarray | None) -> tuple[Any, np.ndarray, np.ndarray]:
@@ -380,8 +408,8 @@ def _plan(env: Env, state: State, config: OMPLConfig, goals: np.ndarray | None, 
 
 def plan_path(env: Env, state: State, config: OMPLConfig = OMPLConfig(), goals: np.ndarray | None = None,
               spline: SplineConfig = SplineConfig(), checks: Checks | None = None) -> Plan:
-    """A clear path from the commanded configuration of one env `state` to the first
-    reachable of `goals` (G, nq; default the scene's goal configuration): OMPL's path,
+    """A clear path from the commanded configuration of one env `state` to one of
+    `goals` (G, nq; default the scene's goal configuration): OMPL's path,
     shortcut and smoothed. `iterations` counts its motion checks, `nodes` its state
     checks; `checks` (where given) accumulates what they cost."""
     return _plan(env, state, config, goals, spline, checks)[0]

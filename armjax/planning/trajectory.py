@@ -126,9 +126,9 @@ def smooth(checker: Checker, waypoints: np.ndarray, config: SplineConfig = Splin
     The check covers the chords between consecutive curve samples (about 0.015 rad
     apart on a 3 rad path), which the cubic leaves by far less than a millimetre."""
     resolution = checker.config.resolution
+    if len(_distinct(waypoints)) < 3:  # one straight segment: smooth as it is
+        return Smoothed(densify(waypoints, resolution), True, _segments(waypoints))
     polyline = Smoothed(densify(waypoints, resolution), False, _segments(waypoints))
-    if len(_distinct(waypoints)) < 3:
-        return polyline  # a straight segment: nothing to smooth
     u = np.linspace(0.0, 1.0, config.samples)
     for spacing in config.spacings:
         curve = clamped_spline(densify(waypoints, spacing), config.degree)
