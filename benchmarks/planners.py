@@ -13,7 +13,8 @@ over every scene (a failed plan counts its whole budget), joint-space length
 of the smoothed path (median over the scenes it solved, and over the scenes
 every planner solved), and for OMPL what its validity callbacks cost
 (per-state callbacks per second, and configurations per second with the
-batched motion checks). With --play (the default) the paths are also played
+batched motion checks), next to a per-state callback of NumPy alone and
+one jitted call of 1 and of 64 configurations (`callbacks` in the JSON). With --play (the default) the paths are also played
 in the env as benchmarks/planner.py plays them (joint-target increments at
 half the velocity limits, same success and collision rules), and the first
 OMPL planner's path once more as its TOPP-RA trajectory (`--timing` row).
@@ -137,6 +138,48 @@ def _actions(env, held, plans: list, speed: float, timing=None) -> np.ndarray:
     return actions
 
 
+class _Ball:
+    """A checker of NumPy alone (a ball of configurations blocked): what OMPL's
+    callbacks cost without the jitted check."""
+
+    def __init__(self, config, chunk: int):
+        self.config, self.chunk = config, chunk
+
+    def free(self, q):
+        return np.linalg.norm(np.asarray(q) - 1.0, axis=1) > 0.5
+
+    def warm(self, nq):
+        pass
+
+
+def _callback_costs(env, held) -> dict:
+    """Per-state callback rates inside BIT* (which checks a state per sample): with a
+    trivial NumPy check and with the env's jitted one; and one jitted call of 1 and
+    of 64 configurations."""
+    import time
+
+    from armjax.planning import planners, rrt
+
+    config = planners.OMPLConfig(planner="BITstar", time_limit=2.0)
+    lo, hi = np.asarray(env.joint_low, np.float64), np.asarray(env.joint_high, np.float64)
+    trivial, jitted = planners.Checks(), planners.Checks()
+    for seed in range(1, 6):
+        c = dataclasses.replace(config, seed=seed)
+        planners.solve(_Ball(rrt.PlannerConfig(), 64), np.zeros(6), np.full((1, 6), 2.0), lo, hi, c, trivial)
+        planners.plan_path(env, jax.tree.map(lambda x: x[seed], held), c, checks=jitted)
+    checker = planners.BoundedChecker(env, jax.tree.map(lambda x: x[0], held).info["obstacles"], rrt.PlannerConfig())
+    call_us = {}
+    for n in (1, 64):
+        q = np.zeros((n, 6))
+        checker.free(q)
+        t0 = time.perf_counter()
+        for _ in range(500):
+            checker.free(q)
+        call_us[n] = (time.perf_counter() - t0) / 500 * 1e6
+    return {"numpy_state_checks_per_s": trivial.states_per_second, "jitted_state_checks_per_s": jitted.states_per_second,
+            "jitted_call_us_1": call_us[1], "jitted_call_us_64": call_us[64]}
+
+
 def _timing(args):
     from armjax.planning import trajectory
 
@@ -174,14 +217,16 @@ def main(argv: list[str] | None = None) -> int:
         if timed is not None:
             rows.append({"planner": f"{timed} + TOPP-RA timing", **_play(
                 env, held, _actions(env, held, results[timed]["plans"], args.speed, _timing(args)))})
+    costs = _callback_costs(env, held)
     print(f"CPU: {cpu_model()}, {args.episodes} held-out scenes, OMPL time limit {args.time_limit} s")
     print_table(rows)
+    print("validity callbacks: " + ", ".join(f"{k} {v:,.0f}" for k, v in costs.items()))
     from armjax.planning import planners, trajectory
 
     config = {**vars(args), "ompl": dataclasses.asdict(planners.OMPLConfig()),
               "spline": dataclasses.asdict(trajectory.SplineConfig()),
               "timing": dataclasses.asdict(_timing(args)), "scenes_all_solved": int(common.sum())}
-    write_results("planners", rows, config, tag=args.tag)
+    write_results("planners", rows, config, tag=args.tag, callbacks=costs)
     return 0
 
 
