@@ -37,7 +37,7 @@ TIMING = {"wall_s", "env_steps_per_s"}
 def run(name: str, scratch: Path) -> dict:
     """The run's metrics rows (timing dropped) and eval.json."""
     cmd = [sys.executable, str(ROOT / "train.py"), *RUNS[name], f"run_name={name}", f"runs_dir={scratch}",
-           "progress=false", "compile_cache=null"]
+           "physics=mujoco", "progress=false", "compile_cache=null"]
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
     rows = [json.loads(line) for line in (scratch / name / "metrics.jsonl").read_text().splitlines() if line]
     rows = [{k: v for k, v in r.items() if k not in TIMING} for r in rows]

@@ -109,6 +109,11 @@ class ReachConfig:
         default_factory=lambda: {"qpos": 0.0, "qvel": 0.0, "target": 0.0, "obstacles": 0.0}
     )
     history: int = 1  # the observation stacks this many latest frames (newest first)
+    # --- tracking a plan (armjax/envs/reach/track.py): scenes come from this
+    # bank of planned trajectories instead of being drawn; the policy observes
+    # the plan's joint targets these many control steps ahead
+    track_bank: str | None = None
+    track_lookahead: tuple[int, ...] = (1, 2, 4, 8)
 
     def __post_init__(self):
         schema.check(self, LIMITS, "env.")
@@ -116,6 +121,8 @@ class ReachConfig:
                              ("success_mode", SUCCESS_MODES)):
             if getattr(self, key) not in choices:
                 raise ValueError(f"env.{key}={getattr(self, key)!r}; choose one of {', '.join(choices)}")
+        if not self.track_lookahead or min(self.track_lookahead) < 1:
+            raise ValueError(f"env.track_lookahead={self.track_lookahead}: need one or more steps, each >= 1")
         if self.physics not in BACKENDS and not str(self.physics).startswith("${"):
             raise ValueError(f"env.physics={self.physics!r}; choose one of {', '.join(BACKENDS)}")
 

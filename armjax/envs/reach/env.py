@@ -19,7 +19,7 @@ import numpy as np
 from armjax import kinematics, physics as physics_lib
 from armjax.envs import rng, robust
 from armjax.envs.base import Env, PhysicsState, State
-from armjax.envs.reach import observation, rewards
+from armjax.envs.reach import observation, rewards, track
 from armjax.envs.reach.config import TARGET_REGIONS, TASK_KEYS, ReachConfig
 from armjax.envs.reach.scene import OBSTACLE_SLOTS, Scene
 from armjax.mjcf import load_model
@@ -68,7 +68,11 @@ class ArmReach(Env):
         self.step_size = jnp.asarray(config.velocity_limits, jnp.float32) * config.ctrl_dt
         self.workspace_radius = float(np.linalg.norm(np.asarray(self.chain.ee_pos(jnp.zeros(self.model.nq)))))
         self.reward_scales = {**{k: 0.0 for k in rewards.DEFAULT_REWARD_SCALES}, **config.reward_scales}
-        optional = {"proximity": self.has_obstacles, "collision_horizon": True, "hold": True, "arrival_speed": True}
+        self.bank = (track.load_bank(config.track_bank, self.model.nq, OBSTACLE_SLOTS, self.has_obstacles)
+                     if config.track_bank else None)
+        planned = self.bank is not None
+        optional = {"proximity": self.has_obstacles, "collision_horizon": True, "hold": True, "arrival_speed": True,
+                    "tracking": planned, "progress": planned}
         self._terms = tuple(k for k in rewards.DEFAULT_REWARD_SCALES
                             if k not in optional or (optional[k] and self.reward_scales[k]))
         self.dynamics = robust.Dynamics(self.model, config)
@@ -148,9 +152,8 @@ class ArmReach(Env):
         t = self._task(task)
         key = rng.typed(key)
         k_start, k_target, k_obs, k_next = jax.random.split(key, 4)
-        qpos = self.scene.start(k_start, t)
-        target, goal_q = self.scene.target(k_target, t)
-        info: dict[str, Any] = {
+        qpos, target, goal_q, obstacles, info = self._draw_scene((k_start, k_target, k_obs), t)
+        info.update({
             "rng": rng.raw(k_next),
             "target": target,
             "goal_qpos": goal_q,
@@ -158,11 +161,11 @@ class ArmReach(Env):
             "step": jnp.zeros((), jnp.int32),
             "episode_return": jnp.zeros(()),
             "settled": jnp.zeros((), jnp.int32),  # steps in a row within the radius, slow enough
-        }
+        })
         ee = self.chain.ee_pos(qpos)
         info["prev_ee"] = ee
         if self.has_obstacles:
-            info["obstacles"] = self.scene.obstacles(k_obs, qpos, goal_q, ee, target, t)
+            info["obstacles"] = obstacles
         if task is not None:
             info["task"] = task
         k_noise = self._reset_robust(key, info)
@@ -176,6 +179,21 @@ class ArmReach(Env):
         metrics = {**{f"reward/{k}": zero for k in self._terms}, **{k: zero for k in _METRICS}}
         metrics["distance"] = jnp.linalg.norm(ee - target)
         return State(physics=phys, obs=obs, reward=zero, done=zero, truncation=zero, metrics=metrics, info=info)
+
+    def _draw_scene(self, keys: tuple, t: dict) -> tuple[jax.Array, jax.Array, jax.Array, dict | None, dict]:
+        """(start, target, goal configuration, obstacles or None, the scene's
+        own info): drawn, or a planned scene of the bank."""
+        k_start, k_target, k_obs = keys
+        if self.bank is not None:
+            index = jax.random.randint(k_start, (), 0, self.bank.size)
+            qpos, target, goal_q, obstacles = track.scene(self.bank, index)
+            return qpos, target, goal_q, obstacles, {"scene": index, "progress": jnp.zeros(())}
+        qpos = self.scene.start(k_start, t)
+        target, goal_q = self.scene.target(k_target, t)
+        obstacles = None
+        if self.has_obstacles:
+            obstacles = self.scene.obstacles(k_obs, qpos, goal_q, self.chain.ee_pos(qpos), target, t)
+        return qpos, target, goal_q, obstacles, {}
 
     def _reset_robust(self, key: jax.Array, info: dict) -> jax.Array | None:
         """The episode's sim-to-real draws into `info`; the first noise key.
@@ -231,6 +249,10 @@ class ArmReach(Env):
         if self.has_obstacles:
             parts += observation.obstacle_features(self.config, r, ee, obstacles, seen["per_slot"],
                                                    seen.get("per_link"))
+        if self.bank is not None:
+            # info["step"]: the control step this observation is for
+            parts += track.features(self.bank, info["scene"], info["step"], phys.ctrl, self.step_size,
+                                    self.config.track_lookahead)
         return jnp.concatenate(parts).astype(jnp.float32), geo
 
     # ------------------------------------------------------------------- step
@@ -303,13 +325,22 @@ class ArmReach(Env):
                                                                    self.reward_scales["distance"])
         return {k: v * self.reward_scales[k] for k, v in terms.items()}
 
+    def _tracking_terms(self, qpos: jax.Array, info: dict, step: jax.Array) -> dict[str, jax.Array]:
+        """The plan's terms, times their scales; updates info["progress"]."""
+        gap = jnp.linalg.norm(qpos - track.reference(self.bank, info["scene"], step))
+        progress = track.progress(self.bank, info["scene"], qpos)
+        advanced, info["progress"] = progress - info["progress"], progress
+        terms = {"tracking": rewards.tracking(gap), "progress": rewards.progress(advanced)}
+        return {k: v * self.reward_scales[k] for k, v in terms.items()}
+
     def step_episode(self, state: State, action: jax.Array) -> State:
         finite = jnp.isfinite(action)
         action = jnp.clip(jnp.where(finite, action, 0.0), -1.0, 1.0)
         info = dict(state.info)
         applied, k_obs = self._applied_action(action, info)
         phys, diverged = self._integrate(state.physics, self.commanded(state.physics.ctrl, applied), info)
-        obs, geo = self._observe(phys, {**info, "prev_action": action}, k_obs)
+        step = state.info["step"] + 1
+        obs, geo = self._observe(phys, {**info, "prev_action": action, "step": step}, k_obs)
         if self.config.history > 1:
             obs, info["obs_history"] = robust.push_history(info["obs_history"], obs)
         hits = self._collisions(geo)
@@ -317,8 +348,9 @@ class ArmReach(Env):
         success, reach = self._success(geo, info, collided)
         terms = self._reward_terms(geo, phys.qpos, action, state.info["prev_action"], success, collided,
                                    state.info["step"], reach)
+        if self.bank is not None:
+            terms.update(self._tracking_terms(phys.qpos, info, step))
         reward = jnp.where(diverged, 0.0, sum(terms.values()))
-        step = state.info["step"] + 1
         terminated = success | collided | diverged
         truncated = (step >= self.config.episode_length) & ~terminated
         done = (terminated | truncated).astype(jnp.float32)

@@ -24,6 +24,8 @@ def feature_sizes(config: ReachConfig, nu: int, links: int, slots: int) -> dict[
                      obstacle_active=slots, nearest_obstacle=3, clearance=1)
         if config.link_clearance_obs:
             sizes["link_clearance"] = links
+    if config.track_bank:
+        sizes.update(plan=nu * len(config.track_lookahead), plan_left=1)
     return sizes
 
 

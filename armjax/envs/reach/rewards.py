@@ -29,6 +29,11 @@ DEFAULT_REWARD_SCALES: dict[str, float] = {
     # radius ("arrival_speed"): the streak the success needs, paid step by step
     "hold": 0.0,
     "arrival_speed": 0.0,
+    # tracking a plan (env.track_bank): per step × the joint-space distance
+    # (rad) from the plan's target at this step, and × the fraction of the
+    # plan the arm advanced this step (nearest waypoint)
+    "tracking": 0.0,
+    "progress": 0.0,
 }
 
 
@@ -76,3 +81,11 @@ def collision_horizon(
 ) -> jax.Array:
     """The distance penalty of the steps a crash skips (already scaled)."""
     return collided * remaining * dist * distance_scale
+
+
+def tracking(gap: jax.Array) -> jax.Array:
+    return gap
+
+
+def progress(advanced: jax.Array) -> jax.Array:
+    return advanced
