@@ -10,15 +10,19 @@ themselves). A state is one call, and a motion one call too where OMPL's
 own validator would call back once per state along it: a `MotionValidator`
 subclass checks the straight edge every `resolution` rad, both ends
 included, in batches of up to `motion_batch` configurations (a `range`-long
-edge in one), coarse to fine. A call costs about the same for 1 or 64
-configurations (XLA:CPU's per-call overhead), so batching is what makes the
-checks cheap. OMPL's path simplifier then drops the vertices it can,
-rrt.py's greedy shortcuts cut the corners left, and `trajectory.smooth`
-fits its re-checked B-spline; it all comes back as rrt.py's `Plan`.
+edge in one), coarse to fine. What a callback costs (benchmarks/planners.py,
+2-core AMD EPYC): a per-state callback of NumPy alone runs 110,000 times a
+second, one into the jitted check 8,000-17,000 (33 µs a call for 1
+configuration, 167 µs for 64: XLA:CPU's per-call overhead dominates), so a
+motion's batch checks 130,000 configurations a second. OMPL's path
+simplifier then drops the vertices it can, rrt.py's greedy shortcuts cut
+the corners left, and `trajectory.smooth` fits its re-checked B-spline; it
+all comes back as rrt.py's `Plan`.
 
-Planning stops at the first solution or, for the optimizing planners, after
-`improve_motions` motion checks more (a count, not a time, so that a fixed
-seed gives the same plan); always within `time_limit`, after which it is
+Planning stops at the first solution (RRTConnect: the shortest of `runs`
+seeded runs) or, for the optimizing planners, after `improve_motions`
+motion checks more (a count, not a time, so that a fixed seed gives the
+same plan); always within `time_limit`, after which it is
 "no plan" (`found` False), as it is at once for an invalid start or where
 no goal is clear.
 

@@ -144,7 +144,7 @@ class _Path(toppra.interpolator.AbstractGeometricPath):
     def __init__(self, curve: BSpline):
         self.curve = curve
 
-    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+    def __call__(self, path_positions: float | np.ndarray, order: int = 0) -> np.ndarray:
         return self.curve(path_positions, nu=order)
 
     @property
