@@ -147,12 +147,14 @@ class ArmReach(Env):
         return jnp.clip(ctrl + action * self.step_size, self.joint_low, self.joint_high)
 
     # ------------------------------------------------------------------ reset
-    def reset(self, key: jax.Array, task: dict[str, jax.Array] | None = None) -> State:
-        """A fresh episode; `task` (see `default_task`) overrides the config's task parameters."""
+    def reset(self, key: jax.Array, task: dict[str, jax.Array] | None = None, scene: jax.Array | None = None) -> State:
+        """A fresh episode; `task` (see `default_task`) overrides the config's
+        task parameters; `scene`: with a bank (`track_bank`), play that scene
+        of it (default: one drawn from `key`)."""
         t = self._task(task)
         key = rng.typed(key)
         k_start, k_target, k_obs, k_next = jax.random.split(key, 4)
-        qpos, target, goal_q, obstacles, info = self._draw_scene((k_start, k_target, k_obs), t)
+        qpos, target, goal_q, obstacles, info = self._draw_scene((k_start, k_target, k_obs), t, scene)
         info.update({
             "rng": rng.raw(k_next),
             "target": target,
@@ -180,12 +182,13 @@ class ArmReach(Env):
         metrics["distance"] = jnp.linalg.norm(ee - target)
         return State(physics=phys, obs=obs, reward=zero, done=zero, truncation=zero, metrics=metrics, info=info)
 
-    def _draw_scene(self, keys: tuple, t: dict) -> tuple[jax.Array, jax.Array, jax.Array, dict | None, dict]:
+    def _draw_scene(self, keys: tuple, t: dict, scene: jax.Array | None = None
+                    ) -> tuple[jax.Array, jax.Array, jax.Array, dict | None, dict]:
         """(start, target, goal configuration, obstacles or None, the scene's
         own info): drawn, or a planned scene of the bank."""
         k_start, k_target, k_obs = keys
         if self.bank is not None:
-            index = jax.random.randint(k_start, (), 0, self.bank.size)
+            index = jax.random.randint(k_start, (), 0, self.bank.size) if scene is None else scene
             qpos, target, goal_q, obstacles = track.scene(self.bank, index)
             return qpos, target, goal_q, obstacles, {"scene": index, "progress": jnp.zeros(())}
         qpos = self.scene.start(k_start, t)

@@ -1,0 +1,11 @@
+# Track a planned trajectory among 1-3 obstacles: the bottom layer of the
+# planner-guided stack. Scenes come from a bank planned ahead (IK on the
+# Cartesian target, OMPL, a B-spline timed by TOPP-RA):
+#   python -m armjax.planning bank -o banks/arm_track.npz
+# The policy sees the plan's joint targets 1, 2, 4 and 8 steps ahead; it is
+# paid for staying on the plan and for progress along it, besides the
+# obstacle task's terms. Trainer settings: experiment/arm_track.yaml.
+defaults: [arm_reach_obstacles]
+name: arm_track
+track_bank: banks/arm_track.npz
+reward_scales: {tracking: -1.0, progress: 2.0}

@@ -1,0 +1,65 @@
+"""The planner-guided stack from the command line.
+
+    python -m armjax.planning bank -o banks/arm_track.npz [--scenes 2048] [--seed 1]
+    python -m armjax.planning run runs/<track_policy> [--episodes 1000] [--video out.mp4]
+
+`bank` plans training scenes for `arm_track` (IK → OMPL → spline + TOPP-RA).
+`run` plays the whole stack on the held-out obstacle scenes: each scene's
+Cartesian target goes through IK, OMPL and the timing, and the tracking
+policy follows the trajectory; it prints (and with --json writes) success,
+collisions by kind and planning time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from armjax.planning import stack
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m armjax.planning", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("bank", help="plan a scene bank for arm_track")
+    b.add_argument("-o", "--output", type=Path, required=True)
+    b.add_argument("--env", default="arm_reach_obstacles", help="the task whose scenes are planned")
+    b.add_argument("--scenes", type=int, default=2048)
+    b.add_argument("--seed", type=int, default=1, help="scene seed (the held-out set uses its own)")
+    b.add_argument("--planner", default=stack.OMPLConfig.planner)
+    r = sub.add_parser("run", help="IK → OMPL → spline + TOPP-RA → tracking policy, on held-out scenes")
+    r.add_argument("run_dir", type=Path)
+    r.add_argument("--episodes", type=int, default=1000)
+    r.add_argument("--hard", action="store_true", help="the hard set: an obstacle on the straight line")
+    r.add_argument("--planner", default=stack.OMPLConfig.planner)
+    r.add_argument("--video", type=Path, default=None, help="an mp4 of the first episodes: plan and execution")
+    r.add_argument("--video-episodes", type=int, default=4)
+    r.add_argument("--json", type=Path, default=None)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        config = stack.BankConfig(ompl=stack.OMPLConfig(planner=args.planner))
+        if args.command == "bank":
+            if args.scenes < 1:
+                raise ValueError(f"--scenes={args.scenes}: must be >= 1")
+            summary = stack.write_training_bank(args.output, args.env, args.scenes, args.seed, config)
+        else:
+            summary = stack.run(args.run_dir, args.episodes, args.hard, config, args.video, args.video_episodes)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    text = json.dumps(summary, indent=2)
+    print(text)
+    if getattr(args, "json", None):
+        args.json.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
