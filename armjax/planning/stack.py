@@ -9,15 +9,17 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from armjax import envs, scenes
 from armjax.artifacts import load_run
 from armjax.envs.base import Env, State
 from armjax.envs.reach import track
+from armjax.evaluate import make_actor, rollout_episodes
 from armjax.planning.bank import BankConfig, BankStats, plan_bank, select, training_scenes
 from armjax.planning.planners import OMPLConfig
 
@@ -47,31 +49,81 @@ def held_out(env: Env, n: int, hard: bool) -> State:
 def straight_blocked(env: Env, state: State, points: int = 64) -> jax.Array:
     """Whether the straight joint-space line from the start to the goal
     configuration collides (obstacles, table or the arm itself)."""
-    t = jax.numpy.linspace(0.0, 1.0, points)[:, None]
+    t = jnp.linspace(0.0, 1.0, points)[:, None]
     q = state.physics.ctrl + t * (state.info["goal_qpos"] - state.physics.ctrl)
     world = jax.vmap(env.collision_margin, in_axes=(0, None))(q, state.info.get("obstacles"))
     own = jax.vmap(env.self_clearance)(q)
     return ((world < 0) | (own < 0)).any()
 
 
-def _play(run_env: Env, policy: Any, bank: dict, directory: Path) -> dict[str, Any]:
-    """The tracking policy on every scene of `bank`, once, in bank order."""
+def play(env: Env, act: Callable[[State, jax.Array], jax.Array], states: State) -> dict[str, Any]:
+    """Each of `states` played once: the held-out figures (`scenes.summarize`)
+    and the executed paths' lengths in joint space (rad) and Cartesian space (m)."""
+    def clearance(s: State) -> jax.Array:
+        return jax.vmap(env.clearance)(s.physics.qpos, s.info["obstacles"])
+
+    def program(states: State, key: jax.Array) -> tuple[dict, jax.Array, jax.Array]:
+        out, trace = rollout_episodes(env, act, key, states.obs.shape[0], record=True, states=states,
+                                      track_min=clearance)
+        q = jnp.concatenate([states.physics.qpos[None], trace["qpos"]])
+        ee = jax.vmap(jax.vmap(env.chain.ee_pos))(q)
+        joint = jnp.linalg.norm(jnp.diff(q, axis=0), axis=-1).sum(0)
+        return out, joint, jnp.linalg.norm(jnp.diff(ee, axis=0), axis=-1).sum(0)
+
+    out, joint, cartesian = jax.device_get(jax.jit(program)(states, jax.random.PRNGKey(scenes.HELDOUT_SEED + 1)))
+    out["min_clearance"] = out.pop("min_tracked")
+    summary = scenes.summarize(out, states)
+    summary.update(path_joint_rad_p50=float(np.median(joint)), path_cartesian_m_p50=float(np.median(cartesian)))
+    return summary
+
+
+class Pushed:
+    """`env` with a push at control step `at`: joint angles and the commanded
+    targets both moved by `delta` (rad), as a compliant arm is moved by a hand.
+    A replayed plan then runs from the wrong place; a tracking policy sees how
+    far it is off the plan and must steer back."""
+
+    def __init__(self, env: Env, at: int, delta: np.ndarray):
+        self.env, self.at = env, at
+        self.delta = jnp.asarray(delta, jnp.float32)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.env, name)
+
+    def step_episode(self, state: State, action: jax.Array) -> State:
+        hit = state.info["step"] == self.at
+        qpos = jnp.clip(state.physics.qpos + jnp.where(hit, self.delta, 0.0), self.env.joint_low, self.env.joint_high)
+        ctrl = jnp.where(hit, qpos, state.physics.ctrl)
+        physics = state.physics.replace(qpos=qpos, ctrl=ctrl)
+        return self.env.step_episode(state.replace(physics=physics), action)
+
+
+def tracking_states(run_env: Env, bank: dict, directory: Path) -> tuple[Env, State]:
+    """(the tracking env over `bank`, the first state of each of its scenes, in order)."""
     path = track.save_bank(directory / "heldout-bank.npz", bank)
     env = type(run_env)(dataclasses.replace(run_env.config, track_bank=str(path)))
     n = len(bank["start"])
-    states = jax.jit(jax.vmap(lambda k, i: env.reset(k, None, i)))(jax.random.split(jax.random.PRNGKey(scenes.HELDOUT_SEED), n),
-                                                 jax.numpy.arange(n))
-    act = policy(env)
-    out = jax.jit(lambda s, k: scenes.play(env, act, s, k))(states, jax.random.PRNGKey(scenes.HELDOUT_SEED + 1))
-    return scenes.summarize(out, states)
+    keys = jax.random.split(jax.random.PRNGKey(scenes.HELDOUT_SEED), n)
+    return env, jax.jit(jax.vmap(lambda k, i: env.reset(k, None, i)))(keys, jnp.arange(n))
+
+
+def open_loop(env: Env, bank: dict) -> Callable[[State, jax.Array], jax.Array]:
+    """The planner alone: each scene's planned joint targets replayed as actions."""
+    step = np.asarray(env.step_size)
+    actions = np.clip(np.diff(np.asarray(bank["path"]), axis=1, append=np.asarray(bank["path"])[:, -1:]) / step,
+                      -1.0, 1.0)
+    table = jnp.asarray(actions, jnp.float32)
+
+    def act(states: State, _key: jax.Array) -> jax.Array:
+        return table[jnp.arange(table.shape[0]), jnp.minimum(states.info["step"], table.shape[1] - 1)]
+
+    return act
 
 
 def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfig(),
         video: Path | None = None, video_episodes: int = 4) -> dict[str, Any]:
     """The whole stack on the held-out scenes: figures of the tracking policy
     and of the planning that fed it."""
-    from armjax.evaluate import make_actor
-
     policy_run = load_run(run_dir)
     if policy_run.env.bank is None:
         raise ValueError(f"{run_dir} is not a tracking policy (its env has no track_bank)")
@@ -79,12 +131,10 @@ def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfi
     held = held_out(plain, episodes, hard)
     bank, stats = plan_bank(plain, held, config)
 
-    def policy(env: Env):
-        return make_actor(policy_run.trainer, policy_run.params, policy_run.obs_stats, True)
-
-    result = _play(policy_run.env, policy, bank, Path(run_dir))
+    env, states = tracking_states(policy_run.env, bank, Path(run_dir))
+    result = play(env, make_actor(policy_run.trainer, policy_run.params, policy_run.obs_stats, True), states)
     return {"episodes": int(len(bank["start"])), "hard": hard, "planner": config.ompl.planner,
             **stats.summary(), "tracking": result}
 
 
-__all__ = ["BankConfig", "BankStats", "OMPLConfig", "held_out", "run", "straight_blocked", "write_training_bank"]
+__all__ = ["BankConfig", "BankStats", "OMPLConfig", "Pushed", "held_out", "open_loop", "play", "tracking_states", "run", "straight_blocked", "write_training_bank"]

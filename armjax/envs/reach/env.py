@@ -334,7 +334,7 @@ class ArmReach(Env):
         progress = track.progress(self.bank, info["scene"], qpos)
         advanced, info["progress"] = progress - info["progress"], progress
         terms = {"tracking": rewards.tracking(gap), "progress": rewards.progress(advanced)}
-        return {k: v * self.reward_scales[k] for k, v in terms.items()}
+        return {k: v * self.reward_scales[k] for k, v in terms.items() if k in self._terms}
 
     def step_episode(self, state: State, action: jax.Array) -> State:
         finite = jnp.isfinite(action)
