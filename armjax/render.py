@@ -64,13 +64,20 @@ class SceneRenderer:
             m.geom_size[self._capsule[i], :2] = (r, max(length, 1e-6))
             d.mocap_quat[self._slots[i]] = _quat_z_to(half)
 
-    def frame(self, qpos: np.ndarray) -> np.ndarray:
+    def frame(self, qpos: np.ndarray, markers: np.ndarray | None = None) -> np.ndarray:
+        """The scene at joint angles `qpos`; `markers` (M, 3): small spheres,
+        e.g. a planned end-effector path."""
         self.data.qpos[:] = qpos
         mujoco.mj_forward(self.model, self.data)
         self.renderer.update_scene(self.data, camera=self.camera)
+        scene = self.renderer.scene
         if self.fast:
             for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
-                self.renderer.scene.flags[flag] = False
+                scene.flags[flag] = False
+        for p in ([] if markers is None else markers[: scene.maxgeom - scene.ngeom]):
+            mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.006, 0, 0]),
+                                np.asarray(p, np.float64), np.eye(3).ravel(), np.array([0.1, 0.4, 1.0, 0.8], np.float32))
+            scene.ngeom += 1
         return self.renderer.render()
 
 

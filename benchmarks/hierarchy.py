@@ -6,8 +6,9 @@
 Three rows per scene set: the obstacle policy alone, the planner alone (IK on
 the Cartesian target → OMPL → spline + TOPP-RA, replayed open loop), and the
 planner with the tracking policy following its trajectory. The sets: the 1000
-held-out scenes, and a hard set of scenes where the straight joint-space line
-from start to goal collides; a hard scene is kept only where a plan exists
+held-out scenes, and a hard set whose obstacles sit on the end effector's
+straight line to the target and cut the straight joint-space line from start
+to goal (`armjax.planning.stack.held_out`); a hard scene is kept only where a plan exists
 with a generous budget (10 s), so that it is known to be feasible. Columns:
 success, collisions by kind, path length in joint space (rad) and Cartesian
 space (m), time to target (s, first entry into the radius), planning time.

@@ -1,6 +1,6 @@
 """The planner-guided stack from the command line.
 
-    python -m armjax.planning bank -o banks/arm_track.npz [--scenes 2048] [--seed 1]
+    python -m armjax.planning bank -o banks/arm_track.npz [--scenes 8192] [--seed 1]
     python -m armjax.planning run runs/<track_policy> [--episodes 1000] [--video out.mp4]
 
 `bank` plans training scenes for `arm_track` (IK → OMPL → spline + TOPP-RA).
@@ -27,7 +27,7 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bank", help="plan a scene bank for arm_track")
     b.add_argument("-o", "--output", type=Path, required=True)
     b.add_argument("--env", default="arm_reach_obstacles", help="the task whose scenes are planned")
-    b.add_argument("--scenes", type=int, default=2048)
+    b.add_argument("--scenes", type=int, default=8192)
     b.add_argument("--seed", type=int, default=1, help="scene seed (the held-out set uses its own)")
     b.add_argument("--planner", default=stack.OMPLConfig.planner)
     r = sub.add_parser("run", help="IK → OMPL → spline + TOPP-RA → tracking policy, on held-out scenes")

@@ -36,11 +36,14 @@ def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: Ba
 
 
 def held_out(env: Env, n: int, hard: bool) -> State:
-    """The held-out obstacle scenes; `hard`: only those where an obstacle cuts
-    the straight joint-space line from start to goal configuration."""
+    """The held-out obstacle scenes; `hard`: scenes whose obstacles are placed
+    on the end effector's straight line to the target (`obstacle_path_offset`
+    0), kept where they also cut the straight joint-space line from start to
+    goal configuration."""
     if not hard:
         return scenes.scene_set(env, n)
-    pool = scenes.scene_set(env, 8 * n)
+    env = type(env)(dataclasses.replace(env.config, obstacle_path_offset=0.0))
+    pool = scenes.scene_set(env, 4 * n)
     blocked = np.asarray(jax.vmap(lambda s: straight_blocked(env, s))(pool))
     keep = np.nonzero(blocked)[0][:n]
     return jax.tree.map(lambda x: x[keep], pool)
@@ -120,6 +123,26 @@ def open_loop(env: Env, bank: dict) -> Callable[[State, jax.Array], jax.Array]:
     return act
 
 
+def write_stack_video(env: Env, act: Callable[[State, jax.Array], jax.Array], states: State, bank: dict,
+                      path: Path) -> Path:
+    """An mp4 of the first episodes: the planned end-effector path as blue
+    dots, the arm as the tracking policy moves it."""
+    from armjax.render import SceneRenderer, write_video
+
+    n = states.obs.shape[0]
+    out, trace = jax.device_get(jax.jit(lambda s, k: rollout_episodes(env, act, k, n, record=True, states=s))(
+        states, jax.random.PRNGKey(0)))
+    renderer, frames = SceneRenderer(env.model, fast=True), []
+    for e in range(n):
+        planned = np.asarray(jax.vmap(env.chain.ee_pos)(jnp.asarray(bank["path"][e, : bank["length"][e]])))
+        renderer.set_task(trace["target"][0, e], jax.tree.map(lambda x: x[e], trace["obstacles"]))
+        for t in range(int(out["length"][e])):
+            frames.append(renderer.frame(trace["qpos"][t, e], planned[::2]))
+        frames.extend([frames[-1]] * 10)
+    write_video(path, frames, int(round(1.0 / env.config.ctrl_dt)))
+    return Path(path)
+
+
 def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfig(),
         video: Path | None = None, video_episodes: int = 4) -> dict[str, Any]:
     """The whole stack on the held-out scenes: figures of the tracking policy
@@ -132,9 +155,13 @@ def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfi
     bank, stats = plan_bank(plain, held, config)
 
     env, states = tracking_states(policy_run.env, bank, Path(run_dir))
-    result = play(env, make_actor(policy_run.trainer, policy_run.params, policy_run.obs_stats, True), states)
+    act = make_actor(policy_run.trainer, policy_run.params, policy_run.obs_stats, True)
+    result = play(env, act, states)
+    if video is not None:
+        write_stack_video(env, act, jax.tree.map(lambda x: x[:video_episodes], states), bank, video)
     return {"episodes": int(len(bank["start"])), "hard": hard, "planner": config.ompl.planner,
             **stats.summary(), "tracking": result}
 
 
-__all__ = ["BankConfig", "BankStats", "OMPLConfig", "Pushed", "held_out", "open_loop", "play", "tracking_states", "run", "straight_blocked", "write_training_bank"]
+__all__ = ["BankConfig", "BankStats", "OMPLConfig", "Pushed", "held_out", "open_loop", "play", "run", "straight_blocked",
+           "tracking_states", "write_stack_video", "write_training_bank"]

@@ -9,3 +9,7 @@ defaults: [arm_reach_obstacles]
 name: arm_track
 track_bank: banks/arm_track.npz
 reward_scales: {tracking: -1.0, progress: 2.0}
+# the end-effector-to-target vector at centimetre scale: without it the
+# policy ends 2-3 cm off held-out targets (3.2 % time-outs at 2048 bank
+# scenes; benchmarks/results/choices.md)
+target_fine_scale: 0.05
