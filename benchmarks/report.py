@@ -250,10 +250,24 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
         if (results / f"{name}.png").exists():
             lines += [f"![{name}]({name}.png)", ""]
     for prefix, title, intro, columns in (
-        ("planner", "Planner (RRT* + B-spline, held-out scenes)",
+        ("planner-", "Planner (RRT* + B-spline, held-out scenes)",
          "Joint-space plans played in the env at half the velocity limits (`benchmarks/planner.py`).",
          ["episodes", "plans_found", "success", "collision", "timeouts", "plan_s_median", "plan_s_p95",
           "path_steps_median"]),
+        ("planners", "Planners side by side (hand-written RRT* and OMPL's, held-out scenes)",
+         "Each planner on the same scenes, interleaved per scene; paths played at half speed, and the "
+         "RRTConnect trajectory timed by TOPP-RA (`benchmarks/planners.py`).",
+         ["planner", "plans_found", "plan_ms_p50", "plan_ms_p95", "length_median", "length_common_median",
+          "state_checks_per_s", "callback_share", "success", "collision"]),
+        ("ik", "Inverse kinematics (held-out obstacle targets)",
+         "Batched damped least squares from many restarts, kept where collision-free (`benchmarks/ik.py`).",
+         ["targets", "success", "out_of_reach", "colliding_only", "compile_s", "per_target_ms", "error_mm_p50",
+          "error_mm_p95", "error_mm_max", "goals_per_target"]),
+        ("hierarchy", "Planner-guided PPO (held-out and hard obstacle scenes)",
+         "PPO alone, the planner alone (IK → OMPL → spline + TOPP-RA, open loop) and the planner with the "
+         "tracking policy; pushed rows move the arm mid-path (`benchmarks/hierarchy.py`).",
+         ["set", "method", "episodes", "success", "collision", "table", "self", "obstacle", "path_joint_rad",
+          "path_cartesian_m", "time_to_target_s", "plan_ms_p50", "plan_ms_p95"]),
         ("generalisation", "Generalisation (every policy on every held-out set it can play)",
          "Success in the set's own mode, the touch outcome, collisions by kind (`benchmarks/generalisation.py`).",
          ["policy", "heldout", "success", "reach", "collision", "table", "self", "obstacle", "final_distance_m",
