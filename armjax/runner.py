@@ -60,7 +60,8 @@ def enable_compile_cache(path: str | None) -> None:
     path = os.path.expanduser(path)
     Path(path).mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    # every program, however quick to compile: a second start compiles nothing
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
@@ -156,7 +157,11 @@ def compile_programs(s: Training) -> None:
         program = jax.jit(evaluation(s.env, s.trainer, episodes))
         s.evaluate_program = s.pool.submit(lambda: program.lower(*policy, _eval_key(cfg)).compile())
     t0 = time.perf_counter()
-    s.iterate = jax.jit(s.trainer.iterate, static_argnums=1, donate_argnums=0).lower(shapes, s.chunk).compile()
+    lowered = jax.jit(s.trainer.iterate, static_argnums=1, donate_argnums=0).lower(shapes, s.chunk)
+    # tracing and lowering run in Python on every start; XLA's compile is
+    # what a persistent-cache hit saves
+    s.times["trace_s"] = time.perf_counter() - t0
+    s.iterate = lowered.compile()
     s.times["compile_s"] = time.perf_counter() - t0
     s.state = init.result()
 
@@ -419,7 +424,9 @@ def _summary(s: Training, it: int, start_iter: int, resumed_at: int | None, last
         "env_steps": int(s.state.env_steps),
         # setup: config, model, env, network init and the compiles (wall);
         # compile: the training program's, which overlaps the rest of setup
-        **{k: round(t[k], 2) for k in ("setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s", "video_s")},
+        # (trace: its tracing and lowering, which a cache hit does not save)
+        **{k: round(t[k], 2) for k in ("setup_s", "compile_s", "trace_s", "train_s", "checkpoint_s", "eval_s",
+                                      "video_s") if k in t},
         "env_steps_per_s": round((it - start_iter) * pc.steps_per_iteration / max(t["train_s"], 1e-9)),
         "total_s": round(time.perf_counter() - s.t_start, 2),
         "resumed_at_iteration": resumed_at,
@@ -434,7 +441,8 @@ def print_summary(s: dict) -> None:
         f"task          {s['env']}  physics={s['physics']}  action_space={s['action_space']}  envs={s['num_envs']}",
         f"env steps     {s['env_steps']:,} in {s['iterations']} iterations"
         + (f" (resumed at {s['resumed_at_iteration']})" if s["resumed_at_iteration"] is not None else ""),
-        f"time          setup {s['setup_s']:.1f} s (compile {s['compile_s']:.1f} s)   train {s['train_s']:.1f} s   "
+        f"time          setup {s['setup_s']:.1f} s (compile {s['compile_s']:.1f} s, tracing "
+        f"{s.get('trace_s', 0.0):.1f} s of it)   train {s['train_s']:.1f} s   "
         f"checkpoints {s['checkpoint_s']:.1f} s   eval {s['eval_s']:.1f} s"
         + (f"   video {s['video_s']:.1f} s" if s.get("video_s") else "") + f"   (total {s['total_s']:.1f} s)",
         f"throughput    {s['env_steps_per_s']:,} env steps/s (rollout + update)",

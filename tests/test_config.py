@@ -9,6 +9,7 @@ import typing
 from pathlib import Path
 
 import jax
+import numpy as np
 import pytest
 import yaml
 
@@ -23,10 +24,28 @@ GROUP_SCHEMA = {"env": ReachConfig, "ppo": PPOConfig, "curriculum": CurriculumCo
                 "experiment": TrainConfig}
 
 
+def _placeholder_bank(path: Path) -> None:
+    """A bank of the right shapes for building arm_track (its scenes are not played)."""
+    from armjax.envs.reach import track
+
+    n, t, slots = 2, 3, 3
+    z = np.zeros
+    track.save_bank(path, {"start": z((n, 6)), "goal_qpos": z((n, 6)), "target": z((n, 3)), "path": z((n, t, 6)),
+                           "length": np.ones(n, np.int32),
+                           "obstacles": {"center": z((n, slots, 3)), "half_axis": z((n, slots, 3)),
+                                         "radius": z((n, slots)), "active": z((n, slots), bool),
+                                         "capsule": z((n, slots), bool)}})
+
+
 @pytest.mark.parametrize("task", envs.names())
-def test_python_cli_and_gymnasium_build_the_same_task(task):
+def test_python_cli_and_gymnasium_build_the_same_task(task, tmp_path, monkeypatch):
     gymnasium = pytest.importorskip("gymnasium")
     import armjax.adapters.gymnasium  # noqa: F401 (registers the ids)
+
+    track_bank = envs.make_config(task).track_bank
+    if track_bank:  # the preset's relative path, from a scratch working directory
+        monkeypatch.chdir(tmp_path)
+        _placeholder_bank(tmp_path / track_bank)
 
     python = envs.make(task, physics="mujoco").config
     cli = build(compose([f"env={task}", "physics=mujoco"]), devices=1)[0].config

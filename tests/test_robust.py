@@ -309,7 +309,7 @@ def test_scenes_cli_stdout_is_the_json_alone(monkeypatch, capsys):
     on stdout) must not break `python -m armjax scenes ... > result.json`."""
     import json
 
-    monkeypatch.setattr("armjax.cli.scenes.load_run", lambda d: print("import chatter") or object())
+    monkeypatch.setattr("armjax.cli.scenes.load", lambda d: print("import chatter") or object())
     monkeypatch.setattr(scenes, "evaluate_run", lambda *a, **k: print("progress") or {"success_rate": 1.0})
     from armjax.cli import scenes as scenes_cli
 

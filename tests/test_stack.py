@@ -43,12 +43,14 @@ def test_bank_plans_clear_trajectories_to_the_cartesian_targets(planned):
 def test_the_tracking_task_plays_the_bank_and_the_replayed_plan_reaches(planned):
     env, _, bank, _, path = planned
     tracking = envs.make("arm_track", track_bank=str(path))
-    assert tracking.observation_size == env.observation_size + 6 * len(tracking.config.track_lookahead) + 1
+    layout = tracking.observation_layout
+    assert layout["plan"].stop - layout["plan"].start == 6 * len(tracking.config.track_lookahead)
+    assert layout["plan_left"].stop == tracking.observation_size
     states = jax.vmap(lambda k, i: tracking.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
                                                                jnp.arange(SCENES))
     np.testing.assert_array_equal(np.asarray(states.physics.qpos), bank["start"])
     # the plan's own increments: the first plan feature of every scene is that action
-    feature = np.asarray(states.obs[:, env.observation_size: env.observation_size + 6])
+    feature = np.asarray(states.obs[:, layout["plan"].start: layout["plan"].start + 6])
     np.testing.assert_allclose(feature, np.clip(np.diff(bank["path"][:, :2], axis=1)[:, 0]
                                                 / np.asarray(tracking.step_size), -2, 2), atol=1e-5)
     result = stack.play(tracking, stack.open_loop(tracking, bank), states)

@@ -22,6 +22,7 @@ from armjax.envs.reach import track
 from armjax.evaluate import make_actor, rollout_episodes
 from armjax.planning.bank import BankConfig, BankStats, plan_bank, select, training_scenes
 from armjax.planning.planners import OMPLConfig
+from armjax.render import SceneRenderer, write_video
 
 
 def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: BankConfig = BankConfig()
@@ -127,8 +128,6 @@ def write_stack_video(env: Env, act: Callable[[State, jax.Array], jax.Array], st
                       path: Path) -> Path:
     """An mp4 of the first episodes: the planned end-effector path as blue
     dots, the arm as the tracking policy moves it."""
-    from armjax.render import SceneRenderer, write_video
-
     n = states.obs.shape[0]
     out, trace = jax.device_get(jax.jit(lambda s, k: rollout_episodes(env, act, k, n, record=True, states=s))(
         states, jax.random.PRNGKey(0)))
