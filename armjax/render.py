@@ -90,17 +90,27 @@ def render_policy_video(run: Run, path: Path, episodes: int = 4, seed: int = 0, 
     out, trace = jax.jit(lambda k: rollout_episodes(env, act, k, episodes, record=True))(jax.random.PRNGKey(seed))
     trace = jax.device_get(trace)
     out = jax.device_get(out)
-    renderer = SceneRenderer(env.model, fast=fast)
-    frames = []
-    for e in range(episodes):
-        obstacles = None if trace["obstacles"] is None else {k: v[e] for k, v in trace["obstacles"].items()}
-        renderer.set_task(trace["target"][0, e], obstacles)
-        steps = int(out["length"][e])
-        for t in range(steps):
-            frames.append(renderer.frame(trace["qpos"][t, e]))
-        frames.extend([frames[-1]] * 10)  # hold the final pose briefly
+    frames = episode_frames(env.model, out, trace, fast=fast)
     write_video(path, frames, fps or int(round(1.0 / env.config.ctrl_dt)))
     return Path(path)
+
+
+def episode_frames(model: mujoco.MjModel, out: dict, trace: dict, fast: bool = False,
+                   markers: list[np.ndarray] | None = None) -> list[np.ndarray]:
+    """The frames of recorded episodes (`rollout_episodes(..., record=True)`,
+    on the host), each up to its end and then held briefly; `markers`: per
+    episode, points drawn in every frame of it."""
+    renderer, frames = SceneRenderer(model, fast=fast), []
+    try:
+        for e in range(len(out["length"])):
+            obstacles = None if trace["obstacles"] is None else {k: v[e] for k, v in trace["obstacles"].items()}
+            renderer.set_task(trace["target"][0, e], obstacles)
+            for t in range(int(out["length"][e])):
+                frames.append(renderer.frame(trace["qpos"][t, e], None if markers is None else markers[e]))
+            frames.extend([frames[-1]] * 10)  # hold the final pose briefly
+    finally:
+        renderer.renderer.close()  # now, not in a destructor at interpreter exit
+    return frames
 
 
 def write_video(path: Path, frames: list[np.ndarray], fps: int) -> None:

@@ -22,7 +22,7 @@ from armjax.envs.reach import track
 from armjax.evaluate import make_actor, rollout_episodes
 from armjax.planning.bank import BankConfig, BankStats, plan_bank, select, training_scenes
 from armjax.planning.planners import OMPLConfig
-from armjax.render import SceneRenderer, write_video
+from armjax.render import episode_frames, write_video
 
 
 def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: BankConfig = BankConfig()
@@ -131,14 +131,10 @@ def write_stack_video(env: Env, act: Callable[[State, jax.Array], jax.Array], st
     n = states.obs.shape[0]
     out, trace = jax.device_get(jax.jit(lambda s, k: rollout_episodes(env, act, k, n, record=True, states=s))(
         states, jax.random.PRNGKey(0)))
-    renderer, frames = SceneRenderer(env.model, fast=True), []
-    for e in range(n):
-        planned = np.asarray(jax.vmap(env.chain.ee_pos)(jnp.asarray(bank["path"][e, : bank["length"][e]])))
-        renderer.set_task(trace["target"][0, e], jax.tree.map(lambda x: x[e], trace["obstacles"]))
-        for t in range(int(out["length"][e])):
-            frames.append(renderer.frame(trace["qpos"][t, e], planned[::2]))
-        frames.extend([frames[-1]] * 10)
-    write_video(path, frames, int(round(1.0 / env.config.ctrl_dt)))
+    planned = [np.asarray(jax.vmap(env.chain.ee_pos)(jnp.asarray(bank["path"][e, : bank["length"][e]])))[::2]
+               for e in range(n)]
+    write_video(path, episode_frames(env.model, out, trace, fast=True, markers=planned),
+                int(round(1.0 / env.config.ctrl_dt)))
     return Path(path)
 
 
