@@ -5,7 +5,7 @@ os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 import jax
 import pytest
 
-from armjax import envs
+from armjax import envs, runner
 
 
 def pytest_collection_modifyitems(items):
@@ -26,6 +26,9 @@ def compile_cache(tmp_path_factory):
     path = root / "jax-cache"
     path.mkdir(exist_ok=True)
     os.environ["ARMJAX_COMPILE_CACHE"] = str(path)
+    # in this process too: a test that compiles what a training (here or in
+    # a subprocess) compiled loads it
+    runner.enable_compile_cache(str(path))
     return str(path)
 
 

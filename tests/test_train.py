@@ -187,10 +187,11 @@ def test_evaluate_plays_both_modes_as_their_own_rollouts_would(reference_run):
 
     run = load_run(reference_run[0] / "full")
     key = jax.random.PRNGKey(7)
-    both = evaluate(run.env, run.trainer, run.params, run.obs_stats, key, 12)
+    # 16: the run's own final evaluation, so its program comes from the cache
+    both = evaluate(run.env, run.trainer, run.params, run.obs_stats, key, 16)
     for mode, det in (("deterministic", True), ("stochastic", False)):
         act = make_actor(run.trainer, run.params, run.obs_stats, det)
-        alone = summarize(jax.jit(lambda k: rollout_episodes(run.env, act, k, 12)[0])(key))
+        alone = summarize(jax.jit(lambda k: rollout_episodes(run.env, act, k, 16)[0])(key))
         # figures of no episode (no entry into the radius) are None in both
         assert {k for k, v in both[mode].items() if v is None} == {k for k, v in alone.items() if v is None}
         numbers = {k: v for k, v in alone.items() if v is not None}
