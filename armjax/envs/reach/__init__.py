@@ -3,8 +3,9 @@
 One package per task family, in the style of MuJoCo Playground:
 `config.py` (every setting and its default), `rewards.py` (one function
 per term, plus the scales), `scene.py` (start, target, obstacles and the
-clearances), `observation.py` (named features) and `env.py` (the
-environment that wires them together).
+clearances), `observation.py` (named features), `track.py` (scene banks
+of planned trajectories and their features, for `arm_track`) and `env.py`
+(the environment that wires them together).
 """
 
 from armjax.envs.reach.config import TARGET_REGIONS, TASK_KEYS, ReachConfig
