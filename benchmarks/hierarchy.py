@@ -76,9 +76,7 @@ def evaluate_set(name: str, n: int, hard: bool, runs: dict, config, tmp: Path, p
     bank, stats = banks.plan_bank(plain, held, config)
     if hard:
         keep = _feasible(plain, held, bank, stats, config)
-        held, bank = jax.tree.map(lambda x: x[keep], held), banks.select(bank, keep)
-        stats = dataclasses.replace(stats, planned=stats.planned[keep], reachable=stats.reachable[keep],
-                                    plan_s=stats.plan_s[keep], steps=stats.steps[keep])
+        held, bank, stats = jax.tree.map(lambda x: x[keep], held), banks.select(bank, keep), stats.subset(keep)
     planning, dt = stats.summary(), plain.config.ctrl_dt
     ppo, track_run = runs["ppo"], runs["track"]
     rows = [_row(name, "PPO alone", stack.play(ppo.env, make_actor(ppo.trainer, ppo.params, ppo.obs_stats, True),

@@ -5,11 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from armjax import envs
+from armjax import envs, scenes as scene_sets
 from armjax.envs.reach import track
 from armjax.planning import Checker, PlannerConfig, stack
 from armjax.planning.__main__ import main as planning_main
-from armjax.planning.bank import plan_bank, training_scenes
+from armjax.planning.bank import plan_bank
 
 SCENES = 4
 
@@ -17,7 +17,7 @@ SCENES = 4
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
     env = envs.make("arm_reach_obstacles")
-    scenes = training_scenes(env, SCENES, seed=1)
+    scenes = scene_sets.scene_set(env, SCENES, seed=1)
     bank, stats = plan_bank(env, scenes, progress=False)
     path = track.save_bank(tmp_path_factory.mktemp("bank") / "bank.npz", bank)
     return env, scenes, bank, stats, path

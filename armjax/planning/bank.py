@@ -44,6 +44,11 @@ class BankStats:
     plan_s: np.ndarray  # (N,) OMPL + spline + TOPP-RA per scene
     steps: np.ndarray  # (N,) control steps of each trajectory (0: none)
 
+    def subset(self, keep: np.ndarray) -> BankStats:
+        """The figures of the scenes where `keep` (N,) is true."""
+        return dataclasses.replace(self, planned=self.planned[keep], reachable=self.reachable[keep],
+                                   plan_s=self.plan_s[keep], steps=self.steps[keep])
+
     def summary(self) -> dict[str, Any]:
         planned = self.planned
         return {
@@ -101,10 +106,4 @@ def select(bank: dict[str, Any], keep: np.ndarray) -> dict[str, Any]:
     return jax.tree.map(lambda x: np.asarray(x)[keep], bank)
 
 
-def training_scenes(env: Env, n: int, seed: int) -> State:
-    """`n` first states of `env`'s episodes from `seed` (keep it apart from the
-    held-out seed, `armjax.scenes.HELDOUT_SEED`)."""
-    return jax.jit(env.reset_batch)(jax.random.split(jax.random.PRNGKey(seed), n))
-
-
-__all__ = ["BankConfig", "BankStats", "plan_bank", "select", "training_scenes"]
+__all__ = ["BankConfig", "BankStats", "plan_bank", "select"]

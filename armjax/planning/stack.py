@@ -20,7 +20,7 @@ from armjax.artifacts import load_run
 from armjax.envs.base import Env, State
 from armjax.envs.reach import track
 from armjax.evaluate import make_actor, rollout_episodes
-from armjax.planning.bank import BankConfig, BankStats, plan_bank, select, training_scenes
+from armjax.planning.bank import BankConfig, BankStats, plan_bank, select
 from armjax.planning.planners import OMPLConfig
 from armjax.render import episode_frames, write_video
 
@@ -31,7 +31,7 @@ def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: Ba
     if seed == scenes.HELDOUT_SEED:
         raise ValueError(f"--seed={seed} is the held-out scenes' seed; train on other scenes")
     env = envs.make(env_name)
-    bank, stats = plan_bank(env, training_scenes(env, n, seed), config)
+    bank, stats = plan_bank(env, scenes.scene_set(env, n, seed), config)
     track.save_bank(path, select(bank, stats.planned))
     return {"bank": str(path), "env": env_name, "seed": seed, **stats.summary()}
 
