@@ -1,23 +1,21 @@
-"""The hand-written RRT* against OMPL's planners, side by side on the held-out obstacle scenes.
+"""OMPL's planners side by side on the held-out obstacle scenes.
 
-    python benchmarks/planners.py                          # 200 scenes: rrt, RRTConnect, RRTstar, BITstar
-    python benchmarks/planners.py --episodes 1000 --planners rrt,RRTConnect --no-play
+    python benchmarks/planners.py                          # 200 scenes: RRTConnect, RRTstar, BITstar
+    python benchmarks/planners.py --episodes 1000 --planners RRTConnect,InformedRRTstar --no-play
 
 Every scene (`armjax.scenes`, the set the policies are evaluated on) is
 planned by each planner in turn, from the commanded start to the goal
 configuration its target was drawn from, so that the machine's load falls on
-all of them alike: `rrt` is `armjax.planning.rrt.plan_path` (the hand-written
-RRT*, its own iteration cap), the others `armjax.planning.planners.plan_path`
-(OMPL, `--time-limit` each). Each gets: plans found, planning time p50/p95
+all of them alike (`armjax.planning.plan_path`, `--time-limit` each). Each gets: plans found, planning time p50/p95
 over every scene (a failed plan counts its whole budget), joint-space length
 of the smoothed path (median over the scenes it solved, and over the scenes
-every planner solved), and for OMPL what its validity callbacks cost
+every planner solved), and what its validity callbacks cost
 (per-state callbacks per second, and configurations per second with the
 batched motion checks), next to a per-state callback of NumPy alone and
 one jitted call of 1 and of 64 configurations (`callbacks` in the JSON). With --play (the default) the paths are also played
-in the env as benchmarks/planner.py plays them (joint-target increments at
-half the velocity limits, same success and collision rules), and the first
-OMPL planner's path once more as its TOPP-RA trajectory (`--timing` row).
+in the env (`planning.follow`: joint-target increments at half the velocity
+limits, same success and collision rules as the policies' evaluation), and
+the first planner's path once more as its TOPP-RA trajectory (`--timing` row).
 """
 
 from __future__ import annotations
@@ -36,15 +34,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.common import cpu_model, print_table, write_results  # noqa: E402
 
-HAND = "rrt"  # the hand-written RRT*'s name in --planners
-
-
 def _planner(env, name: str, time_limit: float) -> Callable:
     """state → (Plan, Checks or None) for one planner name."""
-    from armjax.planning import planners, rrt
+    from armjax.planning import planners
 
-    if name == HAND:
-        return lambda state: (rrt.plan_path(env, state), None)
     config = planners.OMPLConfig(planner=name, time_limit=time_limit)
 
     def plan(state):
@@ -70,8 +63,7 @@ def _plan_all(env, held, names: list[str], time_limit: float, episodes: int) -> 
         for n, fn in plan_fns.items():
             plan, checks = fn(state)
             out[n]["plans"].append(plan)
-            if checks is not None:
-                out[n]["checks"].add(checks)
+            out[n]["checks"].add(checks)
     return out
 
 
@@ -85,18 +77,17 @@ def _row(name: str, result: dict, common: np.ndarray) -> dict:
     ms = np.asarray([p.seconds for p in plans]) * 1e3
     lengths = np.asarray([_length(p.path) if p.found else np.nan for p in plans])
     checks = result["checks"]
-    ompl = name != HAND
     return {
-        "planner": name if ompl else "rrt (hand-written RRT*)",
+        "planner": name,
         "plans_found": float(found.mean()),
         "plan_ms_p50": float(np.median(ms)),
         "plan_ms_p95": float(np.percentile(ms, 95)),
         "length_median": float(np.nanmedian(lengths)) if found.any() else None,
         "length_common_median": float(np.median(lengths[common])) if common.any() else None,
         "smoothed": float(np.mean([p.smoothed for p in plans if p.found])) if found.any() else None,
-        "state_checks_per_s": checks.states_per_second if ompl else None,
-        "configurations_per_s": checks.configurations_per_second if ompl else None,
-        "callback_share": (checks.state_seconds + checks.motion_seconds) / (ms.sum() / 1e3) if ompl else None,
+        "state_checks_per_s": checks.states_per_second,
+        "configurations_per_s": checks.configurations_per_second,
+        "callback_share": (checks.state_seconds + checks.motion_seconds) / (ms.sum() / 1e3),
     }
 
 
@@ -117,10 +108,10 @@ def _play(env, held, actions: np.ndarray) -> dict:
 
 
 def _actions(env, held, plans: list, speed: float, timing=None) -> np.ndarray:
-    """Per scene: the path followed at `speed` (rrt.follow), or (with a TimingConfig) the
+    """Per scene: the path followed at `speed` (planning.follow), or (with a TimingConfig) the
     targets of the TOPP-RA trajectory along its spline; zeros (hold still) where there
     is no plan."""
-    from armjax.planning import planners, rrt, trajectory
+    from armjax.planning import CheckConfig, Checker, follow, trajectory
 
     horizon = env.episode_length
     actions = np.zeros((len(plans), horizon, env.action_size), np.float32)
@@ -129,11 +120,11 @@ def _actions(env, held, plans: list, speed: float, timing=None) -> np.ndarray:
             continue
         state = jax.tree.map(lambda x: x[i], held)
         if timing is not None:  # the same spline again from the waypoints (smoothing is deterministic)
-            checker = planners.BoundedChecker(env, state.info["obstacles"], rrt.PlannerConfig())
+            checker = Checker(env, state.info["obstacles"], CheckConfig())
             smoothed = trajectory.smooth(checker, plan.waypoints)
             a = trajectory.to_actions(env, trajectory.timed(env, smoothed, timing))
         else:
-            a = rrt.follow(env, state, plan.path, speed)
+            a = follow(env, state, plan.path, speed)
         actions[i, : min(horizon, len(a))] = a[:horizon]
     return actions
 
@@ -158,16 +149,16 @@ def _callback_costs(env, held) -> dict:
     of 64 configurations."""
     import time
 
-    from armjax.planning import planners, rrt
+    from armjax.planning import CheckConfig, Checker, planners
 
     config = planners.OMPLConfig(planner="BITstar", time_limit=2.0)
     lo, hi = np.asarray(env.joint_low, np.float64), np.asarray(env.joint_high, np.float64)
     trivial, jitted = planners.Checks(), planners.Checks()
     for seed in range(1, 6):
         c = dataclasses.replace(config, seed=seed)
-        planners.solve(_Ball(rrt.PlannerConfig(), 64), np.zeros(6), np.full((1, 6), 2.0), lo, hi, c, trivial)
+        planners.solve(_Ball(CheckConfig(), 64), np.zeros(6), np.full((1, 6), 2.0), lo, hi, c, trivial)
         planners.plan_path(env, jax.tree.map(lambda x: x[seed], held), c, checks=jitted)
-    checker = planners.BoundedChecker(env, jax.tree.map(lambda x: x[0], held).info["obstacles"], rrt.PlannerConfig())
+    checker = Checker(env, jax.tree.map(lambda x: x[0], held).info["obstacles"])
     call_us = {}
     for n in (1, 64):
         q = np.zeros((n, 6))
@@ -190,8 +181,7 @@ def _timing(args):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--planners", default="rrt,RRTConnect,RRTstar,BITstar",
-                   help=f"comma-separated: {HAND} (hand-written) and OMPL's names")
+    p.add_argument("--planners", default="RRTConnect,RRTstar,BITstar", help="comma-separated OMPL planner names")
     p.add_argument("--time-limit", type=float, default=1.0, help="s per OMPL plan")
     p.add_argument("--speed", type=float, default=0.5, help="fraction of the velocity limits paths are played at")
     p.add_argument("--play", action=argparse.BooleanOptionalAction, default=True)
@@ -213,10 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.play:
         for row, n in zip(rows, names):
             row.update(_play(env, held, _actions(env, held, results[n]["plans"], args.speed)))
-        timed = next((n for n in names if n != HAND), None)
-        if timed is not None:
-            rows.append({"planner": f"{timed} + TOPP-RA timing", **_play(
-                env, held, _actions(env, held, results[timed]["plans"], args.speed, _timing(args)))})
+        rows.append({"planner": f"{names[0]} + TOPP-RA timing", **_play(
+            env, held, _actions(env, held, results[names[0]]["plans"], args.speed, _timing(args)))})
     costs = _callback_costs(env, held)
     print(f"CPU: {cpu_model()}, {args.episodes} held-out scenes, OMPL time limit {args.time_limit} s")
     print_table(rows)

@@ -250,13 +250,11 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
         if (results / f"{name}.png").exists():
             lines += [f"![{name}]({name}.png)", ""]
     for prefix, title, intro, columns in (
-        ("planner-", "Planner (RRT* + B-spline, held-out scenes)",
-         "Joint-space plans played in the env at half the velocity limits (`benchmarks/planner.py`).",
-         ["episodes", "plans_found", "success", "collision", "timeouts", "plan_s_median", "plan_s_p95",
-          "path_steps_median"]),
-        ("planners", "Planners side by side (hand-written RRT* and OMPL's, held-out scenes)",
+        ("planners", "Planners side by side (OMPL's, held-out scenes)",
          "Each planner on the same scenes, interleaved per scene; paths played at half speed, and the "
-         "RRTConnect trajectory timed by TOPP-RA (`benchmarks/planners.py`).",
+         "RRTConnect trajectory timed by TOPP-RA (`benchmarks/planners.py`). A `rrt (hand-written RRT*)` row "
+         "is the planner armjax had before OMPL, measured at commit e731eef (`git checkout e731eef && python "
+         "benchmarks/planners.py`); it lost to RRTConnect on every column and was removed.",
          ["planner", "plans_found", "plan_ms_p50", "plan_ms_p95", "length_median", "length_common_median",
           "state_checks_per_s", "callback_share", "success", "collision"]),
         ("ik", "Inverse kinematics (held-out obstacle targets)",

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from armjax import scenes
-from armjax.planning import planners, rrt, trajectory
+from armjax.planning import CheckConfig, Checker, densify, follow, planners, trajectory
 
 # held-out scene 2: the straight joint-space line is blocked, every planner here
 # finds a way round within its time limit
@@ -25,7 +25,7 @@ def scene(obstacle_env):
 
 @pytest.fixture(scope="module")
 def checker(obstacle_env, scene):
-    return planners.BoundedChecker(obstacle_env, scene.info["obstacles"], rrt.PlannerConfig())
+    return Checker(obstacle_env, scene.info["obstacles"])
 
 
 def _ends(state):
@@ -40,7 +40,7 @@ class Shell:
     """A checker without an env: everything is clear but a shell around `centre`
     (0.2 < |q - centre| < 0.6 rad), which walls the centre in."""
 
-    config = rrt.PlannerConfig()
+    config = CheckConfig()
     chunk = 64
 
     def __init__(self, centre):
@@ -148,7 +148,7 @@ def test_trajectory_keeps_the_limits_and_ends_at_rest(obstacle_env, scene):
 class Tube:
     """Clear within `width` rad of the polyline through `points`, blocked elsewhere."""
 
-    config = rrt.PlannerConfig()
+    config = CheckConfig()
 
     def __init__(self, points, width):
         self.points, self.width = np.asarray(points), width
@@ -171,7 +171,7 @@ def test_spline_recheck_tightens_then_falls_back_to_the_polyline():
     assert tight.smoothed and Tube(corner, 0.02).free(tight.path).all()
     none = trajectory.smooth(Tube(corner, 1e-6), corner)
     assert not none.smoothed and len(none.pieces) == 2
-    assert np.allclose(none.path, rrt.densify(corner, Tube.config.resolution))
+    assert np.allclose(none.path, densify(corner, Tube.config.resolution))
 
 
 def test_a_polyline_trajectory_stops_at_its_corners(obstacle_env):
@@ -182,20 +182,42 @@ def test_a_polyline_trajectory_stops_at_its_corners(obstacle_env):
     assert np.allclose(traj.q[-1], corner[-1])
 
 
-def test_scipy_spline_is_the_handwritten_bspline():
-    control = np.random.default_rng(0).normal(size=(9, 6))
-    u = np.linspace(0.0, 1.0, 200)
-    assert np.abs(trajectory.clamped_spline(control)(u) - rrt.bspline(control, 200)).max() < 1e-9
+def test_spline_is_clamped_and_stays_in_the_hull():
+    control = np.array([[0.0, 0.0], [1.0, 2.0], [2.0, -1.0], [3.0, 0.5], [4.0, 0.0]])
+    curve = trajectory.clamped_spline(control)(np.linspace(0.0, 1.0, 101))
+    assert np.allclose(curve[0], control[0]) and np.allclose(curve[-1], control[-1], atol=1e-9)
+    assert (curve.min(0) >= control.min(0) - 1e-12).all() and (curve.max(0) <= control.max(0) + 1e-12).all()
+    # a straight control polygon gives a straight curve
+    line = trajectory.clamped_spline(np.linspace([0.0, 0.0], [1.0, 2.0], 6))(np.linspace(0.0, 1.0, 50))
+    assert np.allclose(line[:, 1], 2 * line[:, 0])
+
+
+def test_a_followed_plan_moves_the_targets_to_the_goal(obstacle_env, scene):
+    start, goal = _ends(scene)
+    plan = planners.plan_path(obstacle_env, scene)
+    actions = follow(obstacle_env, scene, plan.path, speed=0.5)
+    assert np.abs(actions).max() <= 0.5 + 1e-6
+    step = np.asarray(obstacle_env.config.velocity_limits) * obstacle_env.config.ctrl_dt
+    assert np.allclose(start + actions.sum(0) * step, goal, atol=1e-5)
+
+
+def test_bad_check_settings_are_clear_errors(obstacle_env):
+    with pytest.raises(ValueError, match="resolution=0"):
+        CheckConfig(resolution=0)
+    with pytest.raises(ValueError, match="margin=-0.1"):
+        CheckConfig(margin=-0.1)
+    with pytest.raises(ValueError, match="chunk=4"):
+        Checker(obstacle_env, None, chunk=4)
 
 
 def test_no_nanobind_leak_warnings_at_exit():
     script = textwrap.dedent(
         """
         import numpy as np
-        from armjax.planning import planners, rrt
+        from armjax.planning import CheckConfig, planners
 
         class Shell:
-            config, chunk = rrt.PlannerConfig(), 64
+            config, chunk = CheckConfig(), 64
             def free(self, q):
                 return np.linalg.norm(np.asarray(q) - 1.0, axis=1) > 0.5
             def warm(self, nq):

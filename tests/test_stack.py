@@ -7,7 +7,7 @@ import pytest
 
 from armjax import envs, scenes as scene_sets
 from armjax.envs.reach import track
-from armjax.planning import Checker, PlannerConfig, stack
+from armjax.planning import CheckConfig, Checker, stack
 from armjax.planning.__main__ import main as planning_main
 from armjax.planning.bank import plan_bank
 
@@ -33,7 +33,7 @@ def test_bank_plans_clear_trajectories_to_the_cartesian_targets(planned):
         assert np.linalg.norm(ee - bank["target"][i]) <= 1e-3  # IK's tolerance, from the target alone
         obstacles = jax.tree.map(lambda x: x[i], scenes.info["obstacles"])
         # the planner's margin less the float32 of the stored targets
-        checker = Checker(env, obstacles, PlannerConfig(margin=0.019))
+        checker = Checker(env, obstacles, CheckConfig(margin=0.019))
         assert checker.free(np.asarray(bank["path"][i], np.float64)).all()
     # a scene's trajectory is held at its end: the rows past `length` repeat it
     i = int(np.argmin(bank["length"]))

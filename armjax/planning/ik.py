@@ -5,7 +5,7 @@ The planners need a joint-space goal, and a user has a Cartesian target.
 Jacobian (`env.chain`) from many random restarts at once (a fixed number of
 iterations, clipped to the joint limits each one), then keeps the restarts
 that end within `tolerance` of the target and clear the world by `margin`
-(table, obstacles) and themselves by `self_margin`, the checks `rrt.Checker`
+(table, obstacles) and themselves by `self_margin`, the checks `checker.Checker`
 makes. Close solutions count once; the rest come nearest-the-start first.
 
     result = solve_ik(env, targets, obstacles, start=q0, key=key)  # (T, 3) targets
@@ -53,7 +53,7 @@ class IKConfig:
     # 0.3 rad gives 59 % of restarts within 1 mm after 20 steps, 1 rad 71 %)
     max_step: float = 1.0
     tolerance: float = 1e-3  # m: the largest position error a solution may have
-    margin: float = 0.02  # m from table and obstacles: PlannerConfig's, so the planner accepts the goal
+    margin: float = 0.02  # m from table and obstacles: CheckConfig's, so the planner accepts the goal
     self_margin: float = 0.0  # m between links (the planner's self check is >= 0)
     solutions: int = 8  # the most goal configurations returned per target (padded)
     distinct: float = 0.1  # rad: solutions closer than this (Euclidean) count as one

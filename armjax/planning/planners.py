@@ -4,7 +4,7 @@
     plan = plan_path(env, state, goals=ik_goals)   # any of several goal configurations
 
 OMPL (PyPI `ompl`, its nanobind bindings) searches the joint box; every
-configuration it asks about goes to the batched, jitted `rrt.Checker` (the
+configuration it asks about goes to the batched, jitted `checker.Checker` (the
 env's capsule distances: obstacles and table by `margin`, the links among
 themselves). A state is one call, and a motion one call too where OMPL's
 own validator would call back once per state along it: a `MotionValidator`
@@ -15,9 +15,9 @@ edge in one), coarse to fine. What a callback costs (benchmarks/planners.py,
 second, one into the jitted check 8,000-17,000 (33 µs a call for 1
 configuration, 167 µs for 64: XLA:CPU's per-call overhead dominates), so a
 motion's batch checks 130,000 configurations a second. OMPL's path
-simplifier then drops the vertices it can, rrt.py's greedy shortcuts cut
+simplifier then drops the vertices it can, checker.py's greedy shortcuts cut
 the corners left, and `trajectory.smooth` fits its re-checked B-spline; it
-all comes back as rrt.py's `Plan`.
+all comes back as a `checker.Plan`.
 
 Planning stops at the first solution (RRTConnect: the shortest of `runs`
 seeded runs) or, for the optimizing planners, after `improve_motions`
@@ -46,7 +46,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from armjax.envs.base import Env, State
-from armjax.planning.rrt import Checker, Plan, PlannerConfig, densify, shortcut
+from armjax.planning.checker import CheckConfig, Checker, Plan, densify, segment_batches, shortcut
 from armjax.planning.trajectory import Smoothed, SplineConfig, TimingConfig, Trajectory, smooth, timed
 
 # by name; each single-threaded (a callback from another thread would need the GIL there)
@@ -68,7 +68,7 @@ _NEAR_STRAIGHT = 1.1  # × the straight line's length: a path this short ends th
 class OMPLConfig:
     planner: str = "RRTConnect"
     time_limit: float = 1.0  # s of wall clock per plan, then "no plan"
-    # m: as PlannerConfig's (1 cm gave collisions when played, 2 cm none)
+    # m: as CheckConfig's (1 cm gave collisions when played, 2 cm none)
     margin: float = 0.02
     # rad between the checked configurations of a motion: 0.134 % of the
     # 14.9 rad extent of the 6-joint box (±3.05 rad each), OMPL's resolution
@@ -83,7 +83,7 @@ class OMPLConfig:
     # 20 scenes, p50 215 ms; 50: 147 ms, the same path length)
     batch_samples: int = 50
     simplify: str = "reduce"
-    # configurations per checker call (BoundedChecker): a longer motion takes
+    # configurations per checker call (Checker.chunk): a longer motion takes
     # several, coarse to fine, stopping at the first collision (64: a `range`
     # edge in one call)
     motion_batch: int = 64
@@ -171,49 +171,11 @@ def _state_check(checker: Checker, n: int, checks: Checks) -> Callable[[ob.State
     return valid
 
 
-def _edge(a: np.ndarray, b: np.ndarray, resolution: float, chunk: int) -> list[np.ndarray]:
-    """The configurations every `resolution` rad from a to b (both included), in
-    batches of at most `chunk`, coarse to fine: the first batch spans the whole
-    edge every few points, so a blocked edge mostly fails on its first call."""
-    n = max(2, int(math.ceil(np.linalg.norm(b - a) / resolution)) + 1)
-    points = np.linspace(a, b, n)
-    stride = int(math.ceil(n / chunk))
-    return [points[k::stride] for k in range(stride)]
-
-
-class BoundedChecker(Checker):
-    """rrt.Checker whose calls never take more than `chunk` configurations, so that the
-    jitted check compiles for a handful of sizes (1, 16, ..., chunk) once per env and
-    margin, where a first plan would otherwise compile every size its long segments
-    need: longer batches go in chunks, a straight segment coarse to fine, stopping at
-    the first collision."""
-
-    def __init__(self, env: Env, obstacles: dict | None, config: PlannerConfig, chunk: int = 64):
-        super().__init__(env, obstacles, config)
-        self.chunk = chunk
-
-    def free(self, q: np.ndarray) -> np.ndarray:
-        if len(q) <= self.chunk:
-            return super().free(q)
-        return np.concatenate([super(BoundedChecker, self).free(q[i : i + self.chunk])
-                               for i in range(0, len(q), self.chunk)])
-
-    def segment(self, a: np.ndarray, b: np.ndarray) -> bool:
-        return all(self.free(batch).all() for batch in _edge(a, b, self.config.resolution, self.chunk))
-
-    def warm(self, nq: int) -> None:
-        """Compile every size it calls (a first plan would spend its time limit compiling)."""
-        size = 1
-        while size <= self.chunk:
-            self.free(np.zeros((size, nq)))
-            size = 16 if size == 1 else size * 2
-
-
-def _motion_check(checker: BoundedChecker, checks: Checks) -> Callable[[np.ndarray, np.ndarray], bool]:
+def _motion_check(checker: Checker, checks: Checks) -> Callable[[np.ndarray, np.ndarray], bool]:
     def motion(a: np.ndarray, b: np.ndarray) -> bool:
         t0 = time.perf_counter()
         ok = True
-        for batch in _edge(a, b, checker.config.resolution, checker.chunk):
+        for batch in segment_batches(a, b, checker.config.resolution, checker.chunk):
             checks.motion_configurations += len(batch)
             if not checker.free(batch).all():
                 ok = False
@@ -276,7 +238,7 @@ def _objective(si: ob.SpaceInformation) -> ob.PathLengthOptimizationObjective:
     return objective
 
 
-def _setup(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+def _setup(checker: Checker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
            config: OMPLConfig, checks: Checks) -> og.SimpleSetup:
     """A SimpleSetup ready to solve: space, checks at `resolution`, start, goal states, planner."""
     n = len(start)
@@ -340,7 +302,7 @@ def _clear_goals(checker: Checker, goals: np.ndarray, lo: np.ndarray, hi: np.nda
     return goals[checker.free(goals)] if len(goals) else goals
 
 
-def _run(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+def _run(checker: Checker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
              config: OMPLConfig, checks: Checks, seed: int, deadline: float) -> list[np.ndarray] | None:
     """One planner run with its own seed until the deadline: its simplified path, or None."""
     _seed(seed)
@@ -357,7 +319,7 @@ def _run(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.n
         ou.setLogLevel(level)
 
 
-def solve(checker: BoundedChecker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+def solve(checker: Checker, start: np.ndarray, goals: np.ndarray, lo: np.ndarray, hi: np.ndarray,
           config: OMPLConfig = OMPLConfig(), checks: Checks | None = None) -> list[np.ndarray] | None:
     """OMPL's path (its vertices, simplified; the shortest of `runs`) from
     `start` to one of `goals` (G, nq) in the box [lo, hi], or None: no clear goal, an
@@ -393,7 +355,7 @@ def _plan(env: Env, state: State, config: OMPLConfig, goals: np.ndarray | None, 
     """plan_path's plan, and the smoothed path it came from (None without a plan)."""
     t0 = time.perf_counter()
     obstacles, start, goals = _scene(state, goals)
-    checker = BoundedChecker(env, obstacles, PlannerConfig(margin=config.margin, resolution=config.resolution),
+    checker = Checker(env, obstacles, CheckConfig(margin=config.margin, resolution=config.resolution),
                              config.motion_batch)
     lo, hi = np.asarray(env.joint_low, np.float64), np.asarray(env.joint_high, np.float64)
     counted = Checks()

@@ -4,10 +4,9 @@
     traj = timed(env, smoothed)                 # q, q', q'' every control period (toppra)
     actions = to_actions(env, traj)             # the env's joint-target increments per step
 
-The spline is the one the hand-written `rrt.bspline` evaluates: a clamped
-uniform cubic B-spline whose control points are the shortcut polyline
-densified, so the curve stays near the (clear) polyline; SciPy's `BSpline`
-evaluates it. The curve's samples, densified to the checker's resolution,
+The spline is a clamped uniform cubic B-spline whose control points are
+the shortcut polyline densified, so the curve stays near the (clear)
+polyline; SciPy's `BSpline` evaluates it. The curve's samples, densified to the checker's resolution,
 are checked like any edge; where a looser spline cuts into the margin,
 tighter control points follow the polyline closer, and where every one
 fails the polyline stands (`smoothed` False).
@@ -32,7 +31,7 @@ import toppra.constraint as toppra_constraint
 from scipy.interpolate import BSpline, make_interp_spline
 
 from armjax.envs.base import Env
-from armjax.planning.rrt import Checker, densify
+from armjax.planning.checker import Checker, densify
 
 # a point this close to the previous one adds no path (rad)
 _SAME = 1e-9
@@ -42,7 +41,7 @@ _SAME = 1e-9
 class SplineConfig:
     # rad: the longest gap between control points along the polyline, loosest
     # first; tighter ones hug the polyline closer where a looser curve cuts
-    # into the margin (rrt.py's PlannerConfig.step, step/2, step/4)
+    # into the margin
     spacings: tuple[float, ...] = (0.3, 0.15, 0.075)
     samples: int = 200  # curve samples, densified to the checker's resolution for the check
     degree: int = 3  # cubic: continuous acceleration along the path
