@@ -58,6 +58,29 @@ def test_the_tracking_task_plays_the_bank_and_the_replayed_plan_reaches(planned)
     assert 0 < result["path_joint_rad_p50"] < 2 * np.linalg.norm(bank["path"][:, -1] - bank["start"], axis=1).max()
 
 
+def test_feedforward_replays_the_plan_with_a_zero_action_and_catches_up_after_a_push(planned):
+    _, _, bank, _, path = planned
+    plain = envs.make("arm_track", track_bank=str(path))
+    ff = envs.make("arm_track", track_bank=str(path), track_feedforward=True)
+    start = jax.vmap(lambda k, i: ff.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
+                                                        jnp.arange(SCENES))
+    replay, zero = stack.open_loop(plain, bank), jnp.zeros((SCENES, 6))
+    step_plain, step_ff = jax.jit(jax.vmap(plain.step_episode)), jax.jit(jax.vmap(ff.step_episode))
+    a = b = start
+    for _ in range(10):  # the same commanded targets: the plan's
+        a, b = step_plain(a, replay(a, None)), step_ff(b, zero)
+        np.testing.assert_allclose(np.asarray(b.physics.ctrl), np.asarray(a.physics.ctrl), atol=1e-5)
+    # pushed off the plan at step 3, the zero action steers the targets back onto it
+    pushed = jax.jit(jax.vmap(stack.Pushed(ff, at=3, delta=np.array([0.0, 0.1, -0.1, 0.0, 0.0, 0.0])).step_episode))
+    s = start
+    for _ in range(8):
+        s = pushed(s, zero)
+    on_plan = bank["path"][np.arange(SCENES), 8]
+    np.testing.assert_allclose(np.asarray(s.physics.ctrl), on_plan, atol=1e-5)
+    with pytest.raises(ValueError, match="track_feedforward=true needs a plan to follow"):
+        envs.make("arm_reach_obstacles", track_feedforward=True)
+
+
 def test_a_push_moves_the_joints_and_their_targets_once(planned):
     env, scenes, bank, _, _ = planned
     pushed = stack.Pushed(env, at=3, delta=np.array([0.0, 0.1, -0.1, 0.0, 0.0, 0.0]))

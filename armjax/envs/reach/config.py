@@ -114,6 +114,10 @@ class ReachConfig:
     # the plan's joint targets these many control steps ahead
     track_bank: str | None = None
     track_lookahead: tuple[int, ...] = (1, 2, 4, 8)
+    # the policy's action is added to the increment that puts the commanded
+    # targets on the plan's next one (then clipped to [-1, 1]): a zero action
+    # replays the plan, and catches up at full speed after a push
+    track_feedforward: bool = False
 
     def __post_init__(self):
         schema.check(self, LIMITS, "env.")
@@ -123,6 +127,8 @@ class ReachConfig:
                 raise ValueError(f"env.{key}={getattr(self, key)!r}; choose one of {', '.join(choices)}")
         if not self.track_lookahead or min(self.track_lookahead) < 1:
             raise ValueError(f"env.track_lookahead={self.track_lookahead}: need one or more steps, each >= 1")
+        if self.track_feedforward and not self.track_bank:
+            raise ValueError("env.track_feedforward=true needs a plan to follow: set env.track_bank")
         if self.physics not in BACKENDS and not str(self.physics).startswith("${"):
             raise ValueError(f"env.physics={self.physics!r}; choose one of {', '.join(BACKENDS)}")
 

@@ -341,6 +341,9 @@ class ArmReach(Env):
         action = jnp.clip(jnp.where(finite, action, 0.0), -1.0, 1.0)
         info = dict(state.info)
         applied, k_obs = self._applied_action(action, info)
+        if self.config.track_feedforward and self.bank is not None:
+            ff = track.feedforward(self.bank, info["scene"], info["step"], state.physics.ctrl, self.step_size)
+            applied = jnp.clip(applied + ff, -1.0, 1.0)
         phys, diverged = self._integrate(state.physics, self.commanded(state.physics.ctrl, applied), info)
         step = state.info["step"] + 1
         obs, geo = self._observe(phys, {**info, "prev_action": action, "step": step}, k_obs)

@@ -96,6 +96,12 @@ def features(bank: Bank, index: jax.Array, step: jax.Array, ctrl: jax.Array, ste
     return out + [left[None].astype(jnp.float32)]
 
 
+def feedforward(bank: Bank, index: jax.Array, step: jax.Array, ctrl: jax.Array, step_size: jax.Array) -> jax.Array:
+    """The action (in [-1, 1]) that moves the commanded targets `ctrl` onto
+    the plan's target of the next control step, as far as one step reaches."""
+    return jnp.clip((reference(bank, index, step + 1) - ctrl) / step_size, -1.0, 1.0)
+
+
 def progress(bank: Bank, index: jax.Array, qpos: jax.Array) -> jax.Array:
     """How far along the plan the arm is: the index of its nearest waypoint
     (of the first `length`), as a fraction of the plan."""
