@@ -81,6 +81,23 @@ def test_feedforward_replays_the_plan_with_a_zero_action_and_catches_up_after_a_
         envs.make("arm_reach_obstacles", track_feedforward=True)
 
 
+def test_after_the_plan_the_policy_share_fades_and_the_targets_rest_on_the_goal(planned):
+    _, _, bank, _, path = planned
+    # a radius too small to end the episode by reaching
+    fade = envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_fade=5, success_radius=1e-4)
+    states = jax.vmap(lambda k, i: fade.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
+                                                           jnp.arange(SCENES))
+    step, push = jax.jit(jax.vmap(fade.step_episode)), jnp.full((SCENES, 6), 0.5)
+    for _ in range(int(bank["length"].max()) + 5):  # a constant action the whole way
+        states = step(states, push)
+    goal = bank["path"][np.arange(SCENES), bank["length"] - 1]
+    ended = np.asarray(states.info["step"]) == 0  # collided, and reset
+    assert ended.sum() <= 1
+    np.testing.assert_allclose(np.asarray(states.physics.ctrl)[~ended], goal[~ended], atol=1e-5)
+    with pytest.raises(ValueError, match="env.track_fade=0"):
+        envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_fade=0)
+
+
 def test_a_push_moves_the_joints_and_their_targets_once(planned):
     env, scenes, bank, _, _ = planned
     pushed = stack.Pushed(env, at=3, delta=np.array([0.0, 0.1, -0.1, 0.0, 0.0, 0.0]))

@@ -118,6 +118,10 @@ class ReachConfig:
     # targets on the plan's next one (then clipped to [-1, 1]): a zero action
     # replays the plan, and catches up at full speed after a push
     track_feedforward: bool = False
+    # with it, after the plan's last target the policy's share fades linearly
+    # to nothing over this many control steps, so that the targets come to
+    # rest on the goal configuration (None: the policy keeps it)
+    track_fade: int | None = None
 
     def __post_init__(self):
         schema.check(self, LIMITS, "env.")
@@ -129,6 +133,9 @@ class ReachConfig:
             raise ValueError(f"env.track_lookahead={self.track_lookahead}: need one or more steps, each >= 1")
         if self.track_feedforward and not self.track_bank:
             raise ValueError("env.track_feedforward=true needs a plan to follow: set env.track_bank")
+        if self.track_fade is not None and (self.track_fade < 1 or not self.track_feedforward):
+            raise ValueError(f"env.track_fade={self.track_fade}: needs env.track_feedforward=true and >= 1 "
+                             "steps (or null: no fade)")
         if self.physics not in BACKENDS and not str(self.physics).startswith("${"):
             raise ValueError(f"env.physics={self.physics!r}; choose one of {', '.join(BACKENDS)}")
 

@@ -342,8 +342,10 @@ class ArmReach(Env):
         info = dict(state.info)
         applied, k_obs = self._applied_action(action, info)
         if self.config.track_feedforward and self.bank is not None:
-            ff = track.feedforward(self.bank, info["scene"], info["step"], state.physics.ctrl, self.step_size)
-            applied = jnp.clip(applied + ff, -1.0, 1.0)
+            scene, step = info["scene"], info["step"]
+            share = track.residual_share(self.bank, scene, step, self.config.track_fade)
+            ff = track.feedforward(self.bank, scene, step, state.physics.ctrl, self.step_size)
+            applied = jnp.clip(share * applied + ff, -1.0, 1.0)
         phys, diverged = self._integrate(state.physics, self.commanded(state.physics.ctrl, applied), info)
         step = state.info["step"] + 1
         obs, geo = self._observe(phys, {**info, "prev_action": action, "step": step}, k_obs)
