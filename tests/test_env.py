@@ -85,7 +85,7 @@ def test_vector_step_equals_vmapped_step(reach_env):
             def body(s, k):
                 a = jax.random.uniform(k, (n, 6), minval=-1, maxval=1)
                 s = stepper(s, a)
-                return s, (s.obs, s.done)
+                return s, (s.obs, s.done, s.info["final_obs"])
 
             return jax.lax.scan(body, s, jax.random.split(jax.random.PRNGKey(1), 20))
 

@@ -129,30 +129,26 @@ def _swap_in(state: State, fresh: State, ended: jax.Array, key: jax.Array) -> St
 def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | None = None) -> State:
     """`vmap(env.step)` over a (N,) batch, resetting only the envs that ended.
 
-    Bitwise the same as `jax.vmap(env.step)`, but cheaper: fresh episodes are
-    drawn only for the environments whose episode ended, gathered into a
-    compact batch, instead of for all N and then discarded. The compact batch
-    has one of a few static sizes (none, `max_resets` / 2, `max_resets`:
-    each size is a compile of `reset`); a step where more than
-    `max_resets` episodes end at once (e.g. synchronized time limits) takes
-    the full path, which costs as much as N resets: keep `max_resets` above
-    the usual count (a trained obstacle policy ends ~60 of 1024 episodes a
-    step).
+    The same as `jax.vmap(env.step)` (bitwise for the reach task; float
+    rounding may differ where a reset's vectorised code does), but cheaper:
+    fresh episodes are drawn only for the environments whose episode ended,
+    gathered into compact batches of `max_resets` / 2, instead of for all N
+    and then discarded. A step where more end at once (e.g. synchronized
+    time limits) takes as many batches as it needs, one after another. One
+    batch size is one compile of `reset`, in a loop rather than a switch over
+    sizes, so the env step compiles `reset` once (1024 arm_reach envs on the
+    2-core CPU: 5.3-5.9 s against 7.7 s for a switch over two sizes and N).
+    Keep `max_resets` / 2 above the usual count (a trained obstacle policy
+    ends ~60 of 1024 episodes a step).
     """
     states = jax.vmap(env.step_episode)(states, actions)
     ended = states.done.astype(bool)
     n = ended.shape[0]
     task = states.info.get("task")
 
-    def everything(states: State) -> State:
+    if max_resets is None or max_resets >= n:
         keys = jax.vmap(rng.split)(states.info["rng"])
         return _swap_in(states, jax.vmap(env.reset)(keys[:, 1], task), ended, keys[:, 0])
-
-    if max_resets is None or max_resets >= n:
-        return everything(states)
-
-    def nothing(states: State) -> State:
-        return states.replace(info={**states.info, "final_obs": states.obs})
 
     def compact(idx: jax.Array, states: State) -> State:
         safe = jnp.minimum(idx, n - 1)
@@ -164,20 +160,22 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
         def put(old, new):
             return old.at[idx].set(new, mode="drop")
 
-        info = {
-            k: jax.tree.map(put, v, fresh.info[k]) if k in fresh.info else v
-            for k, v in states.info.items()
-        }
+        info = {k: jax.tree.map(put, v, fresh.info[k]) if k in fresh.info else v for k, v in states.info.items()}
         info["rng"] = put(states.info["rng"], keys[:, 0])
-        info["final_obs"] = states.obs
-        return states.replace(
-            physics=jax.tree.map(put, states.physics, fresh.physics),
-            obs=put(states.obs, fresh.obs),
-            info=info,
-        )
+        return states.replace(physics=jax.tree.map(put, states.physics, fresh.physics),
+                              obs=put(states.obs, fresh.obs), info=info)
 
-    sizes = sorted({max(1, max_resets // 2), max_resets})
-    return switch_on_count(ended, sizes, nothing, compact, everything, states)
+    # the ended envs' indices first, in order, then N (padding)
+    size = max(1, max_resets // 2)
+    count = ended.sum()
+    order = jnp.nonzero(ended, size=n + size, fill_value=n)[0]
+
+    def batch(i: jax.Array, states: State) -> State:
+        return compact(jax.lax.dynamic_slice(order, (i * size,), (size,)), states)
+
+    final_obs = states.obs
+    states = jax.lax.fori_loop(0, (count + size - 1) // size, batch, states)
+    return states.replace(info={**states.info, "final_obs": final_obs})
 
 
 def switch_on_count(
