@@ -96,6 +96,20 @@ def test_after_the_plan_the_policy_share_fades_and_the_targets_rest_on_the_goal(
     np.testing.assert_allclose(np.asarray(states.physics.ctrl)[~ended], goal[~ended], atol=1e-5)
     with pytest.raises(ValueError, match="env.track_fade=0"):
         envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_fade=0)
+    with pytest.raises(ValueError, match=r"env.track_residual=0.0: must be in \(0, 1\]"):
+        envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_residual=0.0)
+
+
+def test_the_policy_share_bounds_how_far_the_targets_leave_the_plan(planned):
+    _, _, bank, _, path = planned
+    half = envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_residual=0.5)
+    states = jax.vmap(lambda k, i: half.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
+                                                           jnp.arange(SCENES))
+    step, full = jax.jit(jax.vmap(half.step_episode)), jnp.ones((SCENES, 6))
+    for t in range(1, 6):  # the largest action: half a step ahead of the plan, no more
+        states = step(states, full)
+        off = np.abs(np.asarray(states.physics.ctrl) - bank["path"][:, t]) / np.asarray(half.step_size)
+        assert off.max() <= 0.5 + 1e-4
 
 
 def test_a_push_moves_the_joints_and_their_targets_once(planned):

@@ -2,14 +2,19 @@
 # planner-guided stack. Scenes come from a bank planned ahead (IK on the
 # Cartesian target, OMPL, a B-spline timed by TOPP-RA):
 #   python -m armjax.planning bank -o banks/arm_track.npz
-# The policy sees the plan's joint targets 1, 2, 4 and 8 steps ahead; it is
-# paid for staying on the plan and for progress along it, besides the
-# obstacle task's terms. Trainer settings: experiment/arm_track.yaml.
+# The policy sees the plan's joint targets 1, 2, 4 and 8 steps ahead; its
+# action is added to the plan's own next increment (a zero action replays the
+# plan) and fades out once the plan has ended. It is paid for staying on the
+# plan and for progress along it, besides the obstacle task's terms.
+# Trainer settings: experiment/arm_track.yaml. Each setting below was measured
+# on the 1000 held-out scenes (benchmarks/results/choices.md).
 defaults: [arm_reach_obstacles]
 name: arm_track
 track_bank: banks/arm_track.npz
-reward_scales: {tracking: -1.0, progress: 2.0}
+track_feedforward: true
+track_fade: 10
+# tracking -5: the distance term no longer pays for cutting the plan's corners
+reward_scales: {tracking: -5.0, progress: 2.0}
 # the end-effector-to-target vector at centimetre scale: without it the
-# policy ends 2-3 cm off held-out targets (3.2 % time-outs at 2048 bank
-# scenes; benchmarks/results/choices.md)
+# policy ends 2-3 cm off held-out targets
 target_fine_scale: 0.05

@@ -122,6 +122,10 @@ class ReachConfig:
     # to nothing over this many control steps, so that the targets come to
     # rest on the goal configuration (None: the policy keeps it)
     track_fade: int | None = None
+    # with it, the largest share of a joint's step the policy may add to or
+    # take from the feedforward's: the commanded targets stay within this
+    # fraction of a step of the plan
+    track_residual: float = 1.0
 
     def __post_init__(self):
         schema.check(self, LIMITS, "env.")
@@ -133,6 +137,8 @@ class ReachConfig:
             raise ValueError(f"env.track_lookahead={self.track_lookahead}: need one or more steps, each >= 1")
         if self.track_feedforward and not self.track_bank:
             raise ValueError("env.track_feedforward=true needs a plan to follow: set env.track_bank")
+        if not 0 < self.track_residual <= 1:
+            raise ValueError(f"env.track_residual={self.track_residual}: must be in (0, 1]")
         if self.track_fade is not None and (self.track_fade < 1 or not self.track_feedforward):
             raise ValueError(f"env.track_fade={self.track_fade}: needs env.track_feedforward=true and >= 1 "
                              "steps (or null: no fade)")

@@ -343,7 +343,7 @@ class ArmReach(Env):
         applied, k_obs = self._applied_action(action, info)
         if self.config.track_feedforward and self.bank is not None:
             scene, step = info["scene"], info["step"]
-            share = track.residual_share(self.bank, scene, step, self.config.track_fade)
+            share = track.residual_share(self.bank, scene, step, self.config.track_fade, self.config.track_residual)
             ff = track.feedforward(self.bank, scene, step, state.physics.ctrl, self.step_size)
             applied = jnp.clip(share * applied + ff, -1.0, 1.0)
         phys, diverged = self._integrate(state.physics, self.commanded(state.physics.ctrl, applied), info)

@@ -102,12 +102,12 @@ def feedforward(bank: Bank, index: jax.Array, step: jax.Array, ctrl: jax.Array, 
     return jnp.clip((reference(bank, index, step + 1) - ctrl) / step_size, -1.0, 1.0)
 
 
-def residual_share(bank: Bank, index: jax.Array, step: jax.Array, fade: int | None) -> jax.Array:
-    """The weight of the policy's action on top of the feedforward: 1 until
-    the plan's last target, then falling linearly to 0 over `fade` steps."""
+def residual_share(bank: Bank, index: jax.Array, step: jax.Array, fade: int | None, share: float = 1.0) -> jax.Array:
+    """The weight of the policy's action on top of the feedforward: `share`
+    until the plan's last target, then falling linearly to 0 over `fade` steps."""
     if fade is None:
-        return jnp.ones((), jnp.float32)
-    return jnp.clip((bank.length[index] - 1 + fade - step) / fade, 0.0, 1.0).astype(jnp.float32)
+        return jnp.full((), share, jnp.float32)
+    return share * jnp.clip((bank.length[index] - 1 + fade - step) / fade, 0.0, 1.0).astype(jnp.float32)
 
 
 def progress(bank: Bank, index: jax.Array, qpos: jax.Array) -> jax.Array:
