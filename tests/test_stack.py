@@ -42,7 +42,8 @@ def test_bank_plans_clear_trajectories_to_the_cartesian_targets(planned):
 
 def test_the_tracking_task_plays_the_bank_and_the_replayed_plan_reaches(planned):
     env, _, bank, _, path = planned
-    tracking = envs.make("arm_track", track_bank=str(path))
+    # the plan replayed as actions: without the preset's feed-forward, which would add it twice
+    tracking = envs.make("arm_track", track_bank=str(path), track_feedforward=False, track_fade=None)
     layout = tracking.observation_layout
     assert layout["plan"].stop - layout["plan"].start == 6 * len(tracking.config.track_lookahead)
     assert layout["plan_left"].stop == tracking.observation_size
@@ -60,7 +61,7 @@ def test_the_tracking_task_plays_the_bank_and_the_replayed_plan_reaches(planned)
 
 def test_feedforward_replays_the_plan_with_a_zero_action_and_catches_up_after_a_push(planned):
     _, _, bank, _, path = planned
-    plain = envs.make("arm_track", track_bank=str(path))
+    plain = envs.make("arm_track", track_bank=str(path), track_feedforward=False, track_fade=None)
     ff = envs.make("arm_track", track_bank=str(path), track_feedforward=True)
     start = jax.vmap(lambda k, i: ff.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
                                                         jnp.arange(SCENES))
