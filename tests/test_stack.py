@@ -40,6 +40,11 @@ def test_bank_plans_clear_trajectories_to_the_cartesian_targets(planned):
     assert (bank["path"][i, bank["length"][i]:] == bank["path"][i, bank["length"][i] - 1]).all()
 
 
+def _starts(env):
+    """The first state of each bank scene, in order."""
+    return jax.vmap(lambda k, i: env.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
+                                                        jnp.arange(SCENES))
+
 def test_the_tracking_task_plays_the_bank_and_the_replayed_plan_reaches(planned):
     env, _, bank, _, path = planned
     # the plan replayed as actions: without the preset's feed-forward, which would add it twice
@@ -47,8 +52,7 @@ def test_the_tracking_task_plays_the_bank_and_the_replayed_plan_reaches(planned)
     layout = tracking.observation_layout
     assert layout["plan"].stop - layout["plan"].start == 6 * len(tracking.config.track_lookahead)
     assert layout["plan_left"].stop == tracking.observation_size
-    states = jax.vmap(lambda k, i: tracking.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
-                                                               jnp.arange(SCENES))
+    states = _starts(tracking)
     np.testing.assert_array_equal(np.asarray(states.physics.qpos), bank["start"])
     # the plan's own increments: the first plan feature of every scene is that action
     feature = np.asarray(states.obs[:, layout["plan"].start: layout["plan"].start + 6])
@@ -63,8 +67,7 @@ def test_feedforward_replays_the_plan_with_a_zero_action_and_catches_up_after_a_
     _, _, bank, _, path = planned
     plain = envs.make("arm_track", track_bank=str(path), track_feedforward=False, track_fade=None)
     ff = envs.make("arm_track", track_bank=str(path), track_feedforward=True)
-    start = jax.vmap(lambda k, i: ff.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
-                                                        jnp.arange(SCENES))
+    start = _starts(ff)
     replay, zero = stack.open_loop(plain, bank), jnp.zeros((SCENES, 6))
     step_plain, step_ff = jax.jit(jax.vmap(plain.step_episode)), jax.jit(jax.vmap(ff.step_episode))
     a = b = start
@@ -86,8 +89,7 @@ def test_after_the_plan_the_policy_share_fades_and_the_targets_rest_on_the_goal(
     _, _, bank, _, path = planned
     # a radius too small to end the episode by reaching
     fade = envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_fade=5, success_radius=1e-4)
-    states = jax.vmap(lambda k, i: fade.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
-                                                           jnp.arange(SCENES))
+    states = _starts(fade)
     step, push = jax.jit(jax.vmap(fade.step_episode)), jnp.full((SCENES, 6), 0.5)
     for _ in range(int(bank["length"].max()) + 5):  # a constant action the whole way
         states = step(states, push)
@@ -104,8 +106,7 @@ def test_after_the_plan_the_policy_share_fades_and_the_targets_rest_on_the_goal(
 def test_the_policy_share_bounds_how_far_the_targets_leave_the_plan(planned):
     _, _, bank, _, path = planned
     half = envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_residual=0.5)
-    states = jax.vmap(lambda k, i: half.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
-                                                           jnp.arange(SCENES))
+    states = _starts(half)
     step, full = jax.jit(jax.vmap(half.step_episode)), jnp.ones((SCENES, 6))
     for t in range(1, 6):  # the largest action: half a step ahead of the plan, no more
         states = step(states, full)

@@ -136,10 +136,9 @@ def vector_step(env: Env, states: State, actions: jax.Array, max_resets: int | N
     and then discarded. A step where more end at once (e.g. synchronized
     time limits) takes as many batches as it needs, one after another. One
     batch size is one compile of `reset`, in a loop rather than a switch over
-    sizes, so the env step compiles `reset` once (1024 arm_reach envs on the
-    2-core CPU: 5.3-5.9 s against 7.7 s for a switch over two sizes and N).
-    Keep `max_resets` / 2 above the usual count (a trained obstacle policy
-    ends ~60 of 1024 episodes a step).
+    sizes, so the env step compiles `reset` once. Keep `max_resets` / 2
+    above the usual count (a trained obstacle policy ends ~60 of 1024
+    episodes a step).
     """
     states = jax.vmap(env.step_episode)(states, actions)
     ended = states.done.astype(bool)
