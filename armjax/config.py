@@ -46,7 +46,7 @@ GROUPS = ("env", "experiment", "ppo", "physics", "curriculum", "action_space")
 
 @dataclasses.dataclass
 class PhysicsConfig:
-    backend: str = ReachConfig.physics  # mujoco | mjx | chain | auto (chain on a CPU where it can, else mujoco; mjx on a GPU)
+    backend: str = ReachConfig.physics  # mujoco | mjx | chain | auto (chain where it can; else mujoco on a CPU, mjx on a GPU)
     constraints: bool = ReachConfig.constraints
 
 

@@ -83,7 +83,7 @@ def solve(env, cfg: PPOConfig, seed: int, chunk: int, trigger: float, target: fl
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--physics", default="auto", choices=["auto", "mujoco", "mjx"])
+    p.add_argument("--physics", default="auto", choices=["auto", "mujoco", "mjx", "chain"])
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--minibatches", type=int, default=8)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])

@@ -10,12 +10,12 @@ from armjax import envs, geometry, kinematics, physics
 from armjax.mjcf import load_model
 
 
-def test_auto_resolves_to_chain_on_cpu_where_it_can():
+def test_auto_resolves_to_chain_where_it_can():
     cpu = jax.default_backend() == "cpu"
-    assert physics.resolve("auto") == ("chain" if cpu else "mjx")
+    assert physics.resolve("auto") == "chain"
     model = physics.prepare_model(load_model("scene_reach"), constraints=True)  # joint limits: a constraint
     assert physics.resolve("auto", model) == ("mujoco" if cpu else "mjx")
-    assert envs.make("arm_reach").physics.name == ("chain" if cpu else "mjx")
+    assert envs.make("arm_reach").physics.name == "chain"
 
 
 def test_unknown_backend_is_a_clear_error():

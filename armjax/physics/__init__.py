@@ -15,21 +15,20 @@ BACKENDS = ("mujoco", "mjx", "chain", "auto")
 
 
 def resolve(name: str, model: mujoco.MjModel | None = None) -> str:
-    """`auto` → `mjx` on an accelerator; on the CPU `chain` where it can
-    simulate `model` (prepared; None: the shipped arms, which it can), else
-    `mujoco`. `chain` is the faster CPU backend, host call and all
-    (benchmarks/results/choices.md); on a GPU it is not yet measured."""
+    """`auto` → `chain` where it can simulate `model` (prepared; None: the
+    shipped arms, which it can); else `mujoco` on the CPU and `mjx` on an
+    accelerator. `chain` is the faster backend on both
+    (benchmarks/results/choices.md)."""
     if name not in BACKENDS:
         raise ValueError(f"unknown physics backend {name!r}; choose one of {BACKENDS}")
     if name != "auto":
         return name
-    if jax.default_backend() != "cpu":
-        return "mjx"
+    fallback = "mujoco" if jax.default_backend() == "cpu" else "mjx"
     if model is None:
         return "chain"
     from armjax.physics.chain import supports
 
-    return "chain" if supports(model) is None else "mujoco"
+    return "chain" if supports(model) is None else fallback
 
 
 def make(

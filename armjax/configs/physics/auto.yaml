@@ -1,2 +1,2 @@
-# chain on a CPU (mujoco where chain cannot simulate the model), mjx on a GPU/TPU
+# chain wherever it can simulate the model; else mujoco on a CPU, mjx on a GPU/TPU
 backend: auto
