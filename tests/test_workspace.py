@@ -44,6 +44,39 @@ def test_self_collision_can_be_switched_off():
     assert not np.isfinite(float(env.scene.self_clearance(env.chain.capsules(env.scene.home))))
 
 
+def test_self_proximity_costs_only_within_its_margin(workspace_env):
+    env = workspace_env
+    assert env.reward_scales["self_proximity"] < 0 and "self_proximity" in env._terms
+    home = np.asarray(env.scene.home)
+    near = home.copy()
+    # fold the forearm towards the upper arm until its links are 0-1 cm apart
+    for angle in np.linspace(0.0, 3.0, 301):
+        near[2] = angle
+        gap = float(env.self_clearance(jnp.asarray(near)))
+        if 0.0 < gap < env.config.self_proximity_margin / 2:
+            break
+    else:
+        pytest.fail("no pose found with links within half the margin")
+    step = jax.jit(env.step_episode)
+    target = env.chain.ee_pos(jnp.asarray(home)) + 0.3
+    far = step(_state_at(env, home, target), jnp.zeros(6)).metrics["reward/self_proximity"]
+    close = step(_state_at(env, near, target), jnp.zeros(6)).metrics["reward/self_proximity"]
+    assert float(far) == 0.0
+    assert float(close) < 0.5 * env.reward_scales["self_proximity"]
+
+
+def test_self_clearance_observation_is_each_checked_pair_scaled():
+    env = envs.make("arm_reach_workspace", physics="mujoco", self_clearance_obs=True)
+    pairs = env.observation_layout["self_clearance"]
+    assert pairs.stop - pairs.start == len(env.scene.self_pairs) == 9
+    s = env.reset(jax.random.PRNGKey(3))
+    caps = env.chain.capsules(s.physics.qpos)
+    want = np.clip(np.asarray(env.scene.self_pair_clearance(caps)), 0, 0.2) / 0.2
+    np.testing.assert_allclose(np.asarray(s.obs[pairs]), want, atol=1e-6)
+    with pytest.raises(ValueError, match="self_clearance_obs=true needs env.self_collision=true"):
+        envs.make("arm_reach", self_clearance_obs=True, self_collision=False)
+
+
 def test_settle_needs_the_end_effector_to_stay_slow_within_the_radius():
     env = envs.make("arm_reach", physics="mujoco", success_mode="settle", settle_steps=3)
     q = np.asarray(env.scene.home)

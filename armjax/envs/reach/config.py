@@ -22,7 +22,7 @@ LIMITS = {
     "capsule_probability": "[0, 1]", "obstacle_path_offset": ">= 0", "obstacle_margin": ">= 0",
     "clearance_obs_scale": "> 0", "proximity_margin": "> 0", "proximity_fade": ">= 0", "sample_candidates": ">= 1",
     "obstacle_candidates": ">= 1", "action_noise": ">= 0", "history": ">= 1", "settle_speed": "> 0", "workspace_scale": "[0, 1]", "self_margin": ">= 0",
-    "settle_steps": ">= 1",
+    "settle_steps": ">= 1", "self_proximity_margin": "> 0",
 }
 # per-env task parameters a curriculum may set at reset (armjax/curriculum.py);
 # without them the config's values are used as Python constants
@@ -65,6 +65,10 @@ class ReachConfig:
     self_collision: bool = True
     acm: str = "aubo_i5"
     self_margin: float = 0.005  # m between links kept in sampled start and goal poses
+    # observe each checked link pair's clearance (scaled as clearance_obs_scale
+    # scales the obstacles'), so the policy sees itself coming close to itself
+    self_clearance_obs: bool = False
+    self_proximity_margin: float = 0.01  # m, for the "self_proximity" reward term
     # "touch": success, and the episode's end, at the first step within
     # success_radius; "settle": the end effector must stay within the radius,
     # slower than settle_speed (m/s), for settle_steps control steps
@@ -129,6 +133,8 @@ class ReachConfig:
 
     def __post_init__(self):
         schema.check(self, LIMITS, "env.")
+        if self.self_clearance_obs and not self.self_collision:
+            raise ValueError("env.self_clearance_obs=true needs env.self_collision=true (the pairs it observes)")
         for key, choices in (("target_region", TARGET_REGIONS), ("start_region", TARGET_REGIONS),
                              ("success_mode", SUCCESS_MODES)):
             if getattr(self, key) not in choices:

@@ -71,7 +71,8 @@ class ArmReach(Env):
         self.bank = (track.load_bank(config.track_bank, self.model.nq, OBSTACLE_SLOTS, self.has_obstacles)
                      if config.track_bank else None)
         planned = self.bank is not None
-        optional = {"proximity": self.has_obstacles, "collision_horizon": True, "hold": True, "arrival_speed": True,
+        optional = {"proximity": self.has_obstacles, "self_proximity": bool(self.scene.self_pairs),
+                    "collision_horizon": True, "hold": True, "arrival_speed": True,
                     "tracking": planned, "progress": planned}
         self._terms = tuple(k for k in rewards.DEFAULT_REWARD_SCALES
                             if k not in optional or (optional[k] and self.reward_scales[k]))
@@ -80,7 +81,8 @@ class ArmReach(Env):
         self._obs_noise = robust.check_obs_noise(config.obs_noise)
         self._noisy_obs = any(v > 0 for v in self._obs_noise.values())
         self._needs_noise_key = self._noisy_obs or config.action_noise > 0
-        sizes = observation.feature_sizes(config, self.model.nu, len(self.chain.capsule_body), OBSTACLE_SLOTS)
+        sizes = observation.feature_sizes(config, self.model.nu, len(self.chain.capsule_body), OBSTACLE_SLOTS,
+                                          len(self.scene.self_pairs))
         self.observation_layout = observation.layout(sizes)
         self.frame_size = sum(sizes.values())
 
@@ -218,12 +220,18 @@ class ArmReach(Env):
     def _geometry(self, qpos: jax.Array, info: dict) -> dict:
         """The exact geometry the reward and termination use."""
         ee, caps = self.chain.ee_and_capsules(qpos)
-        geo = {"ee": ee, "dist": jnp.linalg.norm(info["target"] - ee), "table": self.scene.table_clearance(caps),
-               "self": self.scene.self_clearance(caps)}
+        geo = {"ee": ee, "dist": jnp.linalg.norm(info["target"] - ee), "table": self.scene.table_clearance(caps)}
+        geo.update(self._self_clearances(caps))
         if self.has_obstacles:
             geo.update(self._obstacle_clearances(caps, info["obstacles"]))
             geo["clearance"] = jnp.min(geo["per_slot"])
         return geo
+
+    def _self_clearances(self, caps: kinematics.Capsules) -> dict:
+        if self.config.self_clearance_obs:
+            per_pair = self.scene.self_pair_clearance(caps)
+            return {"self_pairs": per_pair, "self": per_pair.min()}
+        return {"self": self.scene.self_clearance(caps)}
 
     def _obstacle_clearances(self, caps: kinematics.Capsules, obstacles: dict) -> dict:
         if self.config.link_clearance_obs:
@@ -245,13 +253,17 @@ class ArmReach(Env):
             qpos, qvel, target, obstacles = robust.noisy_inputs(self._obs_noise, noise_key, qpos, qvel, target,
                                                                 obstacles)
             ee, caps = self.chain.ee_and_capsules(qpos)
-            seen = self._obstacle_clearances(caps, obstacles) if self.has_obstacles else {}
+            seen = self._self_clearances(caps)
+            if self.has_obstacles:
+                seen.update(self._obstacle_clearances(caps, obstacles))
         mid, half_range = (self.joint_high + self.joint_low) / 2, (self.joint_high - self.joint_low) / 2
         r = self.workspace_radius
         parts = observation.features(self.config, r, mid, half_range, qpos, qvel, ee, target, info["prev_action"])
         if self.has_obstacles:
             parts += observation.obstacle_features(self.config, r, ee, obstacles, seen["per_slot"],
                                                    seen.get("per_link"))
+        if self.config.self_clearance_obs:
+            parts += observation.self_clearance_features(self.config, seen["self_pairs"])
         if self.bank is not None:
             # info["step"]: the control step this observation is for
             parts += track.features(self.bank, info["scene"], info["step"], phys.ctrl, self.step_size,
@@ -318,6 +330,9 @@ class ArmReach(Env):
         }
         if "proximity" in self._terms:
             terms["proximity"] = rewards.proximity(geo["clearance"], geo["dist"], c.proximity_margin, c.proximity_fade)
+        if "self_proximity" in self._terms:
+            terms["self_proximity"] = rewards.proximity(geo["self"], geo["dist"], c.self_proximity_margin,
+                                                        c.proximity_fade)
         if "hold" in self._terms:
             terms["hold"] = rewards.hold(reach["reached"], reach["ee_speed"], c.settle_speed)
         if "arrival_speed" in self._terms:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from armjax.envs.reach.config import ReachConfig
 
 
-def feature_sizes(config: ReachConfig, nu: int, links: int, slots: int) -> dict[str, int]:
+def feature_sizes(config: ReachConfig, nu: int, links: int, slots: int, self_pairs: int) -> dict[str, int]:
     """Feature name → size of one frame, in frame order."""
     sizes = {"qpos": nu, "qvel": nu, "ee": 3, "target": 3, "to_target": 3, "distance": 1, "prev_action": nu}
     if config.target_fine_scale > 0:
@@ -24,6 +24,8 @@ def feature_sizes(config: ReachConfig, nu: int, links: int, slots: int) -> dict[
                      obstacle_active=slots, nearest_obstacle=3, clearance=1)
         if config.link_clearance_obs:
             sizes["link_clearance"] = links
+    if config.self_clearance_obs:
+        sizes["self_clearance"] = self_pairs
     if config.track_bank:
         sizes.update(plan=nu * len(config.track_lookahead), plan_left=1)
     return sizes
@@ -80,3 +82,9 @@ def obstacle_features(
     if per_link is not None:
         parts.append(jnp.clip(per_link.min(axis=1), 0.0, scale) / scale)
     return parts
+
+
+def self_clearance_features(config: ReachConfig, per_pair: jax.Array) -> list[jax.Array]:
+    """Each checked link pair's clearance, scaled to [0, 1]."""
+    scale = config.clearance_obs_scale
+    return [jnp.clip(per_pair, 0.0, scale) / scale]

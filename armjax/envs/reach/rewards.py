@@ -24,6 +24,9 @@ DEFAULT_REWARD_SCALES: dict[str, float] = {
     # per step, × how far the arm is inside `proximity_margin` of an obstacle
     # (0 at the margin, 1 at contact): shaping that keeps a safety distance
     "proximity": 0.0,
+    # the same for the arm against itself: × how far its closest checked link
+    # pair is inside `self_proximity_margin` (faded as "proximity" is)
+    "self_proximity": 0.0,
     # settle mode's shaping: per step within success_radius and slower than
     # settle_speed ("hold"), and × the end-effector speed (m/s) within the
     # radius ("arrival_speed"): the streak the success needs, paid step by step

@@ -66,7 +66,11 @@ class Scene:
         """The smallest clearance between two links the ACM checks; inf when off."""
         if not self.self_pairs:
             return jnp.asarray(jnp.inf, jnp.float32)
-        return jnp.min(self_collision.pair_clearance(caps, self.self_pairs))
+        return jnp.min(self.self_pair_clearance(caps))
+
+    def self_pair_clearance(self, caps: kinematics.Capsules) -> jax.Array:
+        """Each checked link pair's clearance, in the ACM's order."""
+        return self_collision.pair_clearance(caps, self.self_pairs)
 
     def pose_clear(self, caps: kinematics.Capsules) -> jax.Array:
         """Whether a pose keeps `obstacle_margin` from the table (where checked)
