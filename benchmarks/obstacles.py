@@ -11,9 +11,10 @@ final evaluation all count; `compile_cache=null`, so no earlier run's
 compiles help), and its wall-clock time is taken from outside. The trained
 policy then plays the fixed held-out scene set (`armjax.scenes`, 1000 scenes
 drawn from a seed training never uses; with 1-3 obstacles for the obstacle
-tasks) deterministically. Goals: success ≥ 98 %, collisions ≤ 1 %, whole
-command (arm_reach_obstacles) ≤ 15 min on a CPU and ≤ 2 min on one GPU,
-(arm_reach) ≤ 1 min on a CPU. The printed table and the JSON (named
+tasks) deterministically. Goals: success ≥ 98 % (arm_reach_obstacles_workspace
+95 %), collisions ≤ 1 %, whole command (arm_reach_obstacles) ≤ 15 min on a CPU
+and ≤ 2 min on one GPU, (arm_reach) ≤ 1 min on a CPU, (the workspace tasks)
+≤ 60 min on a CPU and ≤ 10 min on one GPU. The printed table and the JSON (named
 `obstacles-*` for arm_reach_obstacles, else `<task>-*`) give each seed's
 figures and the medians.
 """
@@ -35,7 +36,14 @@ from benchmarks.common import print_table, write_results
 
 ROOT = Path(__file__).resolve().parent.parent
 GOALS = {"success": 0.98, "collision": 0.01, "wall_s": {"cpu": 900.0, "gpu": 120.0}}
-WALL_GOALS = {"arm_reach": {"cpu": 60.0, "gpu": 60.0}}  # other tasks: GOALS["wall_s"]
+# the tasks whose goals differ from GOALS'
+SUCCESS_GOALS = {"arm_reach_obstacles_workspace": 0.95}
+WALL_GOALS = {"arm_reach": {"cpu": 60.0, "gpu": 60.0},
+              "arm_reach_workspace": {"cpu": 3600.0, "gpu": 600.0},
+              "arm_reach_obstacles_workspace": {"cpu": 3600.0, "gpu": 600.0}}
+# held-out figures copied into each row besides success and collisions
+HELDOUT_KEYS = ("collision_table_rate", "collision_self_rate", "collision_obstacle_rate", "reach_rate",
+                "reach_speed_p50", "reach_speed_p95", "overshoot_p95", "final_distance_mean")
 
 
 def run_seed(env: str, seed: int, runs_dir: Path, overrides: list[str], timeout: float) -> dict:
@@ -66,6 +74,7 @@ def run_seed(env: str, seed: int, runs_dir: Path, overrides: list[str], timeout:
         **{k: summary[k] for k in ("setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s",
                                    "env_steps", "num_envs", "physics")},
         "min_clearance_p5_m": heldout.get("min_clearance_percentiles_m", {}).get("5"),
+        **{k: heldout[k] for k in HELDOUT_KEYS if k in heldout},
     }
 
 
@@ -88,17 +97,17 @@ def main() -> None:
     kind = "cpu" if jax.default_backend() == "cpu" else "gpu"  # only now: see run_seed
     med = {k: statistics.median(r[k] for r in rows) for k in ("success", "collision", "wall_s")}
     goal_wall = WALL_GOALS.get(args.env, GOALS["wall_s"])[kind]
+    goals = {**GOALS, "success": SUCCESS_GOALS.get(args.env, GOALS["success"]), "wall_s": goal_wall}
     met = {
-        "success": sum(r["success"] >= GOALS["success"] for r in rows),
+        "success": sum(r["success"] >= goals["success"] for r in rows),
         "collision": sum(r["collision"] <= GOALS["collision"] for r in rows),
         "wall_s": sum(r["wall_s"] <= goal_wall for r in rows),
     }
     print(f"median over {len(rows)} seed(s): success {med['success']:.1%}  collisions {med['collision']:.1%}  "
-          f"whole command {med['wall_s']:.0f} s  (goals >= {GOALS['success']:.0%}, <= {GOALS['collision']:.0%}, "
+          f"whole command {med['wall_s']:.0f} s  (goals >= {goals['success']:.0%}, <= {GOALS['collision']:.0%}, "
           f"<= {goal_wall:.0f} s; met by {met['success']}/{met['collision']}/{met['wall_s']} of {len(rows)})")
     name = "obstacles" if args.env == "arm_reach_obstacles" else args.env
-    write_results(name, rows, vars(args), tag=args.tag, median=med,
-                  goals={**GOALS, "wall_s": goal_wall}, seeds_meeting=met)
+    write_results(name, rows, vars(args), tag=args.tag, median=med, goals=goals, seeds_meeting=met)
 
 
 if __name__ == "__main__":

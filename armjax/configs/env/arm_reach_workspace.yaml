@@ -16,8 +16,9 @@ episode_length: 200
 sample_candidates: 64
 # a crash must never pay: the distance penalty of the skipped steps, and a
 # large one-off cost; each slow step within the radius pays, so that the
-# 10-step streak a settle needs is learnt step by step
-reward_scales: {collision: -50.0, collision_horizon: 1.0, hold: 0.5}
+# 10-step streak a settle needs is learnt step by step; links within 1 cm of
+# each other cost (self-collisions are most of the remaining failures)
+reward_scales: {collision: -50.0, collision_horizon: 1.0, hold: 0.5, self_proximity: -0.5}
 # the end-effector-to-target vector at centimetre scale: settling within 2 cm
 # needs it resolved where the workspace-scaled one is nearly zero
 target_fine_scale: 0.05
