@@ -2,7 +2,7 @@
 # The GPU figures of the issues, on one GPU, by section (default: all, in order):
 #   bash benchmarks/gpu_suite.sh                 # everything
 #   bash benchmarks/gpu_suite.sh env obstacles   # only those two sections
-#   env:        env throughput (MJX) at 4096/16384/65536 envs, with compile time
+#   env:        env throughput (chain and MJX) at 4096/16384/65536 envs, with compile time
 #   train:      end-to-end training throughput at 16384/65536 against a bare
 #               MJX rollout of the same env
 #   solve:      time-to-98% on arm_reach, cold and with a warm compilation
@@ -10,15 +10,17 @@
 #   obstacles:  `python train.py env=arm_reach_obstacles` timed whole, then
 #               1000 held-out scenes, seeds $OBSTACLE_SEEDS (default "0 1")
 #   brax:       armjax vs Brax PPO, both on MJX, at 4096 and 16384 envs
+#   workspace:  `python train.py env=arm_reach_workspace` timed whole, then its
+#               1000 held-out pairs, seeds $WORKSPACE_SEEDS (default "0 1")
 set -euo pipefail
 export PYTHONUNBUFFERED=1
 # the parent of --cold-warm must not take the GPU's memory from its children
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 sections=("$@")
-[ ${#sections[@]} -eq 0 ] && sections=(env train solve obstacles brax)
+[ ${#sections[@]} -eq 0 ] && sections=(env train solve obstacles brax workspace)
 for section in "${sections[@]}"; do
   case "$section" in
-    env) python benchmarks/env_throughput.py --backends mjx --envs 4096 16384 65536 --repeats 3 ;;
+    env) python benchmarks/env_throughput.py --backends chain mjx --envs 4096 16384 65536 --repeats 3 ;;
     train) python benchmarks/train_throughput.py --backends mjx --envs 16384 65536 --repeats 3 --no-raw ;;
     solve) python benchmarks/time_to_solve.py --physics mjx --num-envs 16384 --minibatches 16 --seeds 0 1 2 --cold-warm ;;
     # shellcheck disable=SC2086  # a list of seeds
@@ -27,6 +29,8 @@ for section in "${sections[@]}"; do
       tag=$(python -c 'from benchmarks.common import machine_tag; print(machine_tag())')
       python benchmarks/compare_brax.py --envs 16384 --armjax-budget 60 --brax-budget 150 --tag "$tag-16384"
       python benchmarks/compare_brax.py --envs 4096 --armjax-budget 60 --brax-budget 100 --tag "$tag-4096" ;;
-    *) echo "gpu_suite.sh: unknown section '$section' (choose from: env train solve obstacles brax)" >&2; exit 2 ;;
+    # shellcheck disable=SC2086  # a list of seeds
+    workspace) python benchmarks/obstacles.py --env arm_reach_workspace --seeds ${WORKSPACE_SEEDS:-0 1} --timeout 900 ;;
+    *) echo "gpu_suite.sh: unknown section '$section' (choose from: env train solve obstacles brax workspace)" >&2; exit 2 ;;
   esac
 done

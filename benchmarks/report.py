@@ -170,6 +170,11 @@ THROUGHPUT_COLS = ["backend", "physics", "num_envs", "env_steps_per_s", "train_s
                    "ratio_to_bare", "raw_batch_steps_per_s", "ratio_to_raw", "compile_s"]
 
 
+# the held-out figures of the workspace rows, where a results file has them
+HELDOUT_COLS = ["collision_table_rate", "collision_self_rate", "collision_obstacle_rate", "reach_speed_p95",
+                "overshoot_p95"]
+
+
 def _command_section(found: dict, task: str) -> list[str]:
     """The shipped `python train.py env=<task>` per seed (benchmarks/obstacles.py)."""
     if not found:
@@ -180,8 +185,10 @@ def _command_section(found: dict, task: str) -> list[str]:
              f"(`benchmarks/obstacles.py --env {task}`).", ""]
     for name, doc in found.items():
         lines += [f"### {name}", "", machine_line(doc), ""]
-        lines += table(doc["rows"], ["seed", "physics", "num_envs", "success", "collision", "timeouts", "wall_s",
-                                     "setup_s", "compile_s", "train_s", "checkpoint_s", "eval_s"]) + [""]
+        columns = ["seed", "physics", "num_envs", "success", "collision", "timeouts", "wall_s", "setup_s",
+                   "compile_s", "train_s", "checkpoint_s", "eval_s"]
+        columns += [c for c in HELDOUT_COLS if any(c in r for r in doc["rows"])]
+        lines += table(doc["rows"], columns) + [""]
         if doc.get("median"):
             g, met = doc.get("goals", {}), doc.get("seeds_meeting", {})
             row = {"median of": f"{len(doc['rows'])} seeds", **doc["median"],
@@ -236,7 +243,9 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
         lines += table(summary, [c for c in ("cache", "physics", "num_envs", "seeds_solved", "median_time_to_solve_s",
                                              "median_env_steps_to_solve", "median_compile_s") if any(c in r for r in summary)])
         lines += [""]
-    for prefix, task in (("arm_reach-", "arm_reach"), ("obstacles", "arm_reach_obstacles")):
+    for prefix, task in (("arm_reach-", "arm_reach"), ("obstacles", "arm_reach_obstacles"),
+                         ("arm_reach_workspace-", "arm_reach_workspace"),
+                         ("arm_reach_obstacles_workspace-", "arm_reach_obstacles_workspace")):
         lines += _command_section({k: v for k, v in docs.items() if k.startswith(prefix)}, task)
     robust = {k: v for k, v in docs.items() if k.startswith("robustness")}
     if robust:
