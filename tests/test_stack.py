@@ -99,7 +99,7 @@ def test_after_the_plan_the_policy_share_fades_and_the_targets_rest_on_the_goal(
     np.testing.assert_allclose(np.asarray(states.physics.ctrl)[~ended], goal[~ended], atol=1e-5)
     with pytest.raises(ValueError, match="env.track_fade=0"):
         envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_fade=0)
-    with pytest.raises(ValueError, match=r"env.track_residual=0.0: must be in \(0, 1\]"):
+    with pytest.raises(ValueError, match=r"env.track_residual=0.0: must be \(0, 1\]"):
         envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_residual=0.0)
 
 

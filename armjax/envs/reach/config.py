@@ -22,7 +22,7 @@ LIMITS = {
     "capsule_probability": "[0, 1]", "obstacle_path_offset": ">= 0", "obstacle_margin": ">= 0",
     "clearance_obs_scale": "> 0", "proximity_margin": "> 0", "proximity_fade": ">= 0", "sample_candidates": ">= 1",
     "obstacle_candidates": ">= 1", "action_noise": ">= 0", "history": ">= 1", "settle_speed": "> 0", "workspace_scale": "[0, 1]", "self_margin": ">= 0",
-    "settle_steps": ">= 1", "self_proximity_margin": "> 0",
+    "settle_steps": ">= 1", "self_proximity_margin": "> 0", "track_residual": "(0, 1]",
 }
 # per-env task parameters a curriculum may set at reset (armjax/curriculum.py);
 # without them the config's values are used as Python constants
@@ -143,8 +143,6 @@ class ReachConfig:
             raise ValueError(f"env.track_lookahead={self.track_lookahead}: need one or more steps, each >= 1")
         if self.track_feedforward and not self.track_bank:
             raise ValueError("env.track_feedforward=true needs a plan to follow: set env.track_bank")
-        if not 0 < self.track_residual <= 1:
-            raise ValueError(f"env.track_residual={self.track_residual}: must be in (0, 1]")
         if self.track_fade is not None and (self.track_fade < 1 or not self.track_feedforward):
             raise ValueError(f"env.track_fade={self.track_fade}: needs env.track_feedforward=true and >= 1 "
                              "steps (or null: no fade)")
