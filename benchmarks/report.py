@@ -185,6 +185,8 @@ def _command_section(found: dict, task: str) -> list[str]:
              f"(`benchmarks/obstacles.py --env {task}`).", ""]
     for name, doc in found.items():
         lines += [f"### {name}", "", machine_line(doc), ""]
+        if doc["config"].get("commands"):  # a run made by hand, not by benchmarks/obstacles.py
+            lines += ["Commands: " + doc["config"]["commands"], ""]
         columns = ["seed", "physics", "num_envs", "success", "collision", "timeouts", "wall_s", "setup_s",
                    "compile_s", "train_s", "checkpoint_s", "eval_s"]
         columns += [c for c in HELDOUT_COLS if any(c in r for r in doc["rows"])]
