@@ -2,8 +2,11 @@
 
     python benchmarks/hierarchy.py --track runs/<arm_track run> --ppo runs/<arm_reach_obstacles run>
     python benchmarks/hierarchy.py ... --episodes 1000 --hard 200
+    python benchmarks/hierarchy.py --track runs/<arm_track_workspace run> --ppo runs/<arm_reach_obstacles_workspace run>
 
-Three rows per scene set: the obstacle policy alone, the planner alone (IK on
+The scenes are the PPO run's task's (arm_reach_obstacles, or
+arm_reach_obstacles_workspace across the whole workspace). Three rows per
+scene set: the obstacle policy alone, the planner alone (IK on
 the Cartesian target → OMPL → spline + TOPP-RA, replayed open loop), and the
 planner with the tracking policy following its trajectory. The sets: the 1000
 held-out scenes, and a hard set whose obstacles sit on the end effector's
@@ -71,14 +74,14 @@ def evaluate_set(name: str, n: int, hard: bool, runs: dict, config, tmp: Path, p
     from armjax.evaluate import make_actor
     from armjax.planning import bank as banks, stack
 
-    plain = envs.make("arm_reach_obstacles")
+    ppo, track_run = runs["ppo"], runs["track"]
+    plain = envs.make(ppo.env.config.name)
     held = stack.held_out(plain, n, hard)
     bank, stats = banks.plan_bank(plain, held, config)
     if hard:
         keep = _feasible(plain, held, bank, stats, config)
         held, bank, stats = jax.tree.map(lambda x: x[keep], held), banks.select(bank, keep), stats.subset(keep)
     planning, dt = stats.summary(), plain.config.ctrl_dt
-    ppo, track_run = runs["ppo"], runs["track"]
     rows = [_row(name, "PPO alone", stack.play(ppo.env, make_actor(ppo.trainer, ppo.params, ppo.obs_stats, True),
                                                held), dt, None),
             _row(name, "planner alone (open loop)", stack.play(plain, stack.open_loop(plain, bank), held), dt,
@@ -98,7 +101,8 @@ def evaluate_set(name: str, n: int, hard: bool, runs: dict, config, tmp: Path, p
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--track", type=Path, required=True, help="a trained arm_track run")
-    p.add_argument("--ppo", type=Path, required=True, help="a trained arm_reach_obstacles run")
+    p.add_argument("--ppo", type=Path, required=True,
+                   help="a trained arm_reach_obstacles (or arm_reach_obstacles_workspace) run: its task's scenes")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--hard", type=int, default=200, help="hard-set scenes (0: none)")
     p.add_argument("--planner", default="RRTConnect")

@@ -2,9 +2,11 @@
 
     python -m armjax.planning bank -o banks/arm_track.npz [--scenes 8192] [--seed 1]
     python -m armjax.planning run runs/<track_policy> [--episodes 1000] [--video out.mp4]
+    python -m armjax.planning bank --env arm_reach_obstacles_workspace -o banks/arm_track_workspace.npz
+    python -m armjax.planning run runs/<arm_track_workspace policy> --task arm_reach_obstacles_workspace
 
 `bank` plans training scenes for `arm_track` (IK → OMPL → spline + TOPP-RA).
-`run` plays the whole stack on the held-out obstacle scenes: each scene's
+`run` plays the whole stack on the held-out scenes of `--task`: each scene's
 Cartesian target goes through IK, OMPL and the timing, and the tracking
 policy follows the trajectory; it prints (and with --json writes) success,
 collisions by kind and planning time.
@@ -17,6 +19,7 @@ import json
 import sys
 from pathlib import Path
 
+from armjax import envs
 from armjax.planning import stack
 
 
@@ -33,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="IK → OMPL → spline + TOPP-RA → tracking policy, on held-out scenes")
     r.add_argument("run_dir", type=Path)
     r.add_argument("--episodes", type=int, default=1000)
+    r.add_argument("--task", default="arm_reach_obstacles", help="the task whose held-out scenes are played")
     r.add_argument("--hard", action="store_true", help="the hard set: an obstacle on the straight line")
     r.add_argument("--planner", default=stack.OMPLConfig.planner)
     r.add_argument("--video", type=Path, default=None, help="an mp4 of the first episodes: plan and execution")
@@ -50,7 +54,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"--scenes={args.scenes}: must be >= 1")
             summary = stack.write_training_bank(args.output, args.env, args.scenes, args.seed, config)
         else:
-            summary = stack.run(args.run_dir, args.episodes, args.hard, config, args.video, args.video_episodes)
+            envs.make_config(args.task)  # an unknown task fails before the policy loads
+            summary = stack.run(args.run_dir, args.episodes, args.hard, config, args.video, args.video_episodes,
+                                args.task)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -139,13 +139,13 @@ def write_stack_video(env: Env, act: Callable[[State, jax.Array], jax.Array], st
 
 
 def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfig(),
-        video: Path | None = None, video_episodes: int = 4) -> dict[str, Any]:
-    """The whole stack on the held-out scenes: figures of the tracking policy
-    and of the planning that fed it."""
+        video: Path | None = None, video_episodes: int = 4, task: str = "arm_reach_obstacles") -> dict[str, Any]:
+    """The whole stack on the held-out scenes of `task`: figures of the
+    tracking policy and of the planning that fed it."""
     policy_run = load_run(run_dir)
     if policy_run.env.bank is None:
         raise ValueError(f"{run_dir} is not a tracking policy (its env has no track_bank)")
-    plain = envs.make("arm_reach_obstacles", physics=policy_run.env.config.physics)
+    plain = envs.make(task, physics=policy_run.env.config.physics)
     held = held_out(plain, episodes, hard)
     bank, stats = plan_bank(plain, held, config)
 
@@ -154,7 +154,7 @@ def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfi
     result = play(env, act, states)
     if video is not None:
         write_stack_video(env, act, jax.tree.map(lambda x: x[:video_episodes], states), bank, video)
-    return {"episodes": int(len(bank["start"])), "hard": hard, "planner": config.ompl.planner,
+    return {"task": task, "episodes": int(len(bank["start"])), "hard": hard, "planner": config.ompl.planner,
             **stats.summary(), "tracking": result}
 
 

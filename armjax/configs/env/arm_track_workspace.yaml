@@ -1,0 +1,19 @@
+# arm_track over the whole workspace: the bottom layer of the planner-guided
+# stack on arm_reach_obstacles_workspace's scenes (random collision-free
+# start and goal anywhere in the joint range, 1-3 obstacles), settling at the
+# goal. Its bank:
+#   python -m armjax.planning bank --env arm_reach_obstacles_workspace -o banks/arm_track_workspace.npz
+# Trainer settings: experiment/arm_track_workspace.yaml.
+defaults: [arm_track]
+name: arm_track_workspace
+track_bank: banks/arm_track_workspace.npz
+start_region: full
+target_region: full
+success_mode: settle
+# the workspace task's horizon (arm_reach_workspace.yaml): the plans' p50 is
+# 59 steps, the longest fill the 200
+episode_length: 200
+sample_candidates: 64
+# each slow step within the radius pays (the settle recipe of
+# arm_reach_workspace); links within 1 cm of each other cost
+reward_scales: {hold: 0.5, self_proximity: -0.5}

@@ -1,0 +1,7 @@
+# @package _global_
+# Trainer settings of arm_track_workspace: arm_track's, with the longer
+# episodes' samples (twice the steps on the CPU).
+defaults:
+  - arm_track
+  - _self_
+total_env_steps: ${armjax.per_backend:${physics.backend},20e6,200e6}
