@@ -70,12 +70,12 @@ def _feasible(env, held, bank, stats, config):
 def evaluate_set(name: str, n: int, hard: bool, runs: dict, config, tmp: Path, push=None) -> list[dict]:
     import jax
 
-    from armjax import envs
     from armjax.evaluate import make_actor
     from armjax.planning import bank as banks, stack
 
     ppo, track_run = runs["ppo"], runs["track"]
-    plain = envs.make(ppo.env.config.name)
+    # the PPO run's task with its own settings: the scenes' states carry its metrics
+    plain = ppo.env
     held = stack.held_out(plain, n, hard)
     bank, stats = banks.plan_bank(plain, held, config)
     if hard:
