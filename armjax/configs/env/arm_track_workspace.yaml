@@ -10,8 +10,8 @@ track_bank: banks/arm_track_workspace.npz
 start_region: full
 target_region: full
 success_mode: settle
-# the workspace task's horizon (arm_reach_workspace.yaml): the plans' p50 is
-# 59 steps, the longest fill the 200
+# the workspace task's horizon (arm_reach_workspace.yaml): the planned
+# trajectories take 60 steps at p50, 128 at p99; 1 in 8192 is cut at 200
 episode_length: 200
 sample_candidates: 64
 # each slow step within the radius pays (the settle recipe of
