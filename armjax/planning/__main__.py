@@ -19,7 +19,6 @@ import json
 import sys
 from pathlib import Path
 
-from armjax import envs
 from armjax.planning import stack
 
 
@@ -36,7 +35,7 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="IK → OMPL → spline + TOPP-RA → tracking policy, on held-out scenes")
     r.add_argument("run_dir", type=Path)
     r.add_argument("--episodes", type=int, default=1000)
-    r.add_argument("--task", default="arm_reach_obstacles", help="the task whose held-out scenes are played")
+    r.add_argument("--task", default=stack.HELD_OUT_TASK, help="the task whose held-out scenes are played")
     r.add_argument("--hard", action="store_true", help="the hard set: an obstacle on the straight line")
     r.add_argument("--planner", default=stack.OMPLConfig.planner)
     r.add_argument("--video", type=Path, default=None, help="an mp4 of the first episodes: plan and execution")
@@ -54,7 +53,6 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"--scenes={args.scenes}: must be >= 1")
             summary = stack.write_training_bank(args.output, args.env, args.scenes, args.seed, config)
         else:
-            envs.make_config(args.task)  # an unknown task fails before the policy loads
             summary = stack.run(args.run_dir, args.episodes, args.hard, config, args.video, args.video_episodes,
                                 args.task)
     except (FileNotFoundError, ValueError) as e:

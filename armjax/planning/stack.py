@@ -25,6 +25,10 @@ from armjax.planning.planners import OMPLConfig
 from armjax.render import episode_frames, write_video
 
 
+# the task whose held-out scenes `run` plays unless told otherwise
+HELD_OUT_TASK = "arm_reach_obstacles"
+
+
 def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: BankConfig = BankConfig()
                         ) -> dict[str, Any]:
     """Plans `n` scenes of `env_name` from `seed` and writes those with a plan to `path`."""
@@ -139,9 +143,10 @@ def write_stack_video(env: Env, act: Callable[[State, jax.Array], jax.Array], st
 
 
 def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfig(),
-        video: Path | None = None, video_episodes: int = 4, task: str = "arm_reach_obstacles") -> dict[str, Any]:
+        video: Path | None = None, video_episodes: int = 4, task: str = HELD_OUT_TASK) -> dict[str, Any]:
     """The whole stack on the held-out scenes of `task`: figures of the
     tracking policy and of the planning that fed it."""
+    envs.make_config(task)  # an unknown task fails before the policy loads
     policy_run = load_run(run_dir)
     if policy_run.env.bank is None:
         raise ValueError(f"{run_dir} is not a tracking policy (its env has no track_bank)")
@@ -158,5 +163,5 @@ def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfi
             **stats.summary(), "tracking": result}
 
 
-__all__ = ["BankConfig", "BankStats", "OMPLConfig", "Pushed", "held_out", "open_loop", "play", "run", "straight_blocked",
+__all__ = ["HELD_OUT_TASK", "BankConfig", "BankStats", "OMPLConfig", "Pushed", "held_out", "open_loop", "play", "run", "straight_blocked",
            "tracking_states", "write_stack_video", "write_training_bank"]
