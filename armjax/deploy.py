@@ -94,15 +94,7 @@ def onnx_model(run: Run):
         nodes.append(helper.make_node("Gemm", [x, const(f"W{i}", kernel), const(f"b{i}", bias)],
                                       [out if last else f"z{i}"]))
         if not last:
-            z = f"z{i}"
-            if act == "tanh":
-                nodes.append(helper.make_node("Tanh", [z], [out]))
-            elif act == "relu":
-                nodes.append(helper.make_node("Relu", [z], [out]))
-            elif act == "elu":
-                nodes.append(helper.make_node("Elu", [z], [out], alpha=1.0))
-            else:  # silu
-                nodes += [helper.make_node("Sigmoid", [z], [f"s{i}"]), helper.make_node("Mul", [z, f"s{i}"], [out])]
+            nodes += _activation_nodes(act, f"z{i}", out)
         x = out
     nodes += _command_nodes(run, x, const)
 
@@ -126,6 +118,19 @@ def onnx_model(run: Run):
     onnx.helper.set_model_props(model, meta)
     onnx.checker.check_model(model)
     return model
+
+
+def _activation_nodes(act: str, z: str, out: str) -> list:
+    """The trunk's activation as ONNX nodes: `out = act(z)`."""
+    from onnx import helper
+
+    if act == "tanh":
+        return [helper.make_node("Tanh", [z], [out])]
+    if act == "relu":
+        return [helper.make_node("Relu", [z], [out])]
+    if act == "elu":
+        return [helper.make_node("Elu", [z], [out], alpha=1.0)]
+    return [helper.make_node("Sigmoid", [z], [f"{z}_sigmoid"]), helper.make_node("Mul", [z, f"{z}_sigmoid"], [out])]  # silu
 
 
 def _command_nodes(run: Run, head: str, const: Callable[..., str]) -> list:

@@ -43,61 +43,61 @@ def rollout_episodes(
     if states is None:
         k_reset, key = jax.random.split(key)
         states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
-    horizon = env.episode_length
-    zeros = jnp.zeros(episodes)
-    outcome = {
-        "ended": jnp.zeros(episodes, bool),
-        "success": zeros,
-        "collision": zeros,
-        "final_distance": zeros,
-        "length": zeros,
-        "return": zeros,
-    }
-    if track_min is not None:
-        outcome["min_tracked"] = track_min(states)
-    # what a reach env reports besides (armjax.envs.reach): the first entry
-    # into the radius, the end effector's speed then, how far it strays after
-    reach = "reached" in states.metrics
-    if reach:
-        outcome.update(reached=jnp.zeros(episodes, bool), reach_speed=zeros, reach_step=zeros, overshoot=zeros,
-                       **{k: zeros for k in COLLISION_KINDS})
+    outcome = _initial_outcome(states, episodes, track_min)
+    reach = "reached" in outcome
     radius = getattr(getattr(env, "config", None), "success_radius", 0.0)
 
     def body(carry, k):
-        states, out = carry
-        prev = out
+        states, prev = carry
         nxt = jax.vmap(env.step_episode)(states, act(states, k))
-        first = (nxt.done > 0) & ~out["ended"]
-        live = ~out["ended"]
-        m = nxt.metrics
-        out = {
-            "ended": out["ended"] | first,
-            "success": jnp.where(first, m["success"], out["success"]),
-            "collision": jnp.where(first, m["collision"], out["collision"]),
-            "final_distance": jnp.where(first, m["distance"], out["final_distance"]),
-            "length": jnp.where(first, m["episode_length"], out["length"]),
-            "return": out["return"] + jnp.where(live, nxt.reward, 0.0),
-        }
+        live = ~prev["ended"]
+        first = (nxt.done > 0) & live
+        out = _ended_outcome(prev, nxt, first, live)
         if reach:
-            out.update(_reach_outcome(prev, m, live, first, nxt.info["step"], radius))
+            out.update(_reach_outcome(prev, nxt.metrics, live, first, nxt.info["step"], radius))
         if track_min is not None:
             out["min_tracked"] = jnp.where(live, jnp.minimum(prev["min_tracked"], track_min(nxt)), prev["min_tracked"])
-        # finished episodes are frozen where they ended
-        states = jax.tree.map(
-            lambda new, old: jnp.where(
-                live.reshape(live.shape + (1,) * (new.ndim - 1)), new, old
-            ),
-            nxt,
-            states,
-        )
+        states = _freeze(live, nxt, states)
         trace = (states.physics.qpos, states.info["target"]) if record else None
         return (states, out), trace
 
-    (states, out), trace = jax.lax.scan(body, (states, outcome), jax.random.split(key, horizon))
+    (states, out), trace = jax.lax.scan(body, (states, outcome), jax.random.split(key, env.episode_length))
     if record:
         obstacles = states.info.get("obstacles")
         trace = {"qpos": trace[0], "target": trace[1], "obstacles": obstacles}
     return out, trace
+
+
+def _initial_outcome(states: State, episodes: int, track_min: Callable | None) -> dict[str, jax.Array]:
+    zeros = jnp.zeros(episodes)
+    outcome = {"ended": jnp.zeros(episodes, bool), "success": zeros, "collision": zeros,
+               "final_distance": zeros, "length": zeros, "return": zeros}
+    if track_min is not None:
+        outcome["min_tracked"] = track_min(states)
+    # what a reach env reports besides (armjax.envs.reach): the first entry
+    # into the radius, the end effector's speed then, how far it strays after
+    if "reached" in states.metrics:
+        outcome.update(reached=jnp.zeros(episodes, bool), reach_speed=zeros, reach_step=zeros, overshoot=zeros,
+                       **{k: zeros for k in COLLISION_KINDS})
+    return outcome
+
+
+def _ended_outcome(out: dict, nxt: State, first: jax.Array, live: jax.Array) -> dict[str, jax.Array]:
+    """The episode-end figures, taken at the step each episode first ends."""
+    m = nxt.metrics
+    return {
+        "ended": out["ended"] | first,
+        "success": jnp.where(first, m["success"], out["success"]),
+        "collision": jnp.where(first, m["collision"], out["collision"]),
+        "final_distance": jnp.where(first, m["distance"], out["final_distance"]),
+        "length": jnp.where(first, m["episode_length"], out["length"]),
+        "return": out["return"] + jnp.where(live, nxt.reward, 0.0),
+    }
+
+
+def _freeze(live: jax.Array, new: State, old: State) -> State:
+    """Finished episodes stay where they ended."""
+    return jax.tree.map(lambda n, o: jnp.where(live.reshape(live.shape + (1,) * (n.ndim - 1)), n, o), new, old)
 
 
 COLLISION_KINDS = ("collision_table", "collision_obstacle", "collision_self")

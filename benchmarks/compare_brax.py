@@ -82,11 +82,66 @@ class _Stop(Exception):
     """Raised from Brax's host-side progress callback to end training early."""
 
 
+def _brax_networks():
+    """The armjax trunks in Brax's terms: 64-64 tanh, a state-independent log σ from 1.0."""
+    from brax.training.agents.ppo import networks as ppo_networks
+    from flax import linen
+
+    return functools.partial(
+        ppo_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=(64, 64),
+        value_hidden_layer_sizes=(64, 64),
+        activation=linen.tanh,
+        distribution_type="normal",
+        noise_std_type="log",
+        init_noise_std=1.0,
+        state_dependent_std=False,
+    )
+
+
+def _brax_config(args, num_envs: int, num_timesteps: int, num_epochs: int, samples: int) -> dict:
+    """Brax PPO's arguments, each set as armjax's own PPO sets it."""
+    return dict(
+        num_timesteps=num_timesteps,
+        num_envs=num_envs,
+        episode_length=100,
+        learning_rate=SHARED["learning_rate"],
+        entropy_cost=0.0,
+        discounting=0.99,
+        unroll_length=SHARED["rollout_length"],
+        batch_size=num_envs // 8,
+        num_minibatches=8,
+        num_updates_per_batch=SHARED["num_epochs"],
+        normalize_observations=True,
+        reward_scaling=1.0,
+        clipping_epsilon=0.2,
+        gae_lambda=0.95,
+        max_grad_norm=0.5,
+        vf_loss_coefficient=0.5,
+        normalize_advantage=True,
+        num_evals=num_epochs,
+        run_evals=args.brax_evals,
+        num_eval_envs=args.brax_eval_envs,
+        log_training_metrics=True,
+        training_metrics_steps=samples,
+        seed=args.seed,
+    )
+
+
+def _brax_timing(run: Run, points: list[tuple[float, float]], now: float) -> None:
+    """Wall-clock, steps, and the steady-state train / compile split from the logged points."""
+    run.wall_s = now
+    run.env_steps = points[-1][1] if points else 0.0
+    if len(points) >= 2:
+        # steady-state rate between the first and last logged training steps
+        run.train_s = (points[-1][0] - points[0][0]) * run.env_steps / (points[-1][1] - points[0][1])
+        step_s = (points[-1][0] - points[0][0]) / (len(points) - 1)
+        run.compile_s = max(0.0, points[0][0] - step_s)  # first step minus one step's time
+
+
 def run_brax(args, num_envs: int, physics: str) -> Run:
     from brax.training import logger as brax_logger
-    from brax.training.agents.ppo import networks as ppo_networks
     from brax.training.agents.ppo import train as ppo
-    from flax import linen
 
     from armjax.adapters.brax import BraxReach
 
@@ -125,61 +180,31 @@ def run_brax(args, num_envs: int, physics: str) -> Run:
         if run.time_to()[0] is not None or now > args.brax_budget:
             raise _Stop
 
-    network_factory = functools.partial(
-        ppo_networks.make_ppo_networks,
-        policy_hidden_layer_sizes=(64, 64),
-        value_hidden_layer_sizes=(64, 64),
-        activation=linen.tanh,
-        distribution_type="normal",
-        noise_std_type="log",
-        init_noise_std=1.0,
-        state_dependent_std=False,
-    )
-    config = dict(
-        num_timesteps=steps_per_epoch * (num_epochs - 1),
-        num_envs=num_envs,
-        episode_length=100,
-        learning_rate=SHARED["learning_rate"],
-        entropy_cost=0.0,
-        discounting=0.99,
-        unroll_length=SHARED["rollout_length"],
-        batch_size=num_envs // 8,
-        num_minibatches=8,
-        num_updates_per_batch=SHARED["num_epochs"],
-        normalize_observations=True,
-        reward_scaling=1.0,
-        clipping_epsilon=0.2,
-        gae_lambda=0.95,
-        max_grad_norm=0.5,
-        vf_loss_coefficient=0.5,
-        normalize_advantage=True,
-        num_evals=num_epochs,
-        run_evals=args.brax_evals,
-        num_eval_envs=args.brax_eval_envs,
-        log_training_metrics=True,
-        training_metrics_steps=samples,
-        seed=args.seed,
-    )
+    network_factory = _brax_networks()
+    config = _brax_config(args, num_envs, steps_per_epoch * (num_epochs - 1), num_epochs, samples)
     try:
         ppo.train(environment=env, network_factory=network_factory, progress_fn=progress, **config)
         run.notes = "ran to num_timesteps"
     except _Stop:
         run.notes = "" if run.time_to()[0] is not None else "stopped at budget"
-    now = time.perf_counter() - t0
-    run.wall_s = now
-    run.env_steps = points[-1][1] if points else 0.0
-    if len(points) >= 2:
-        # steady-state rate between the first and last logged training steps
-        run.train_s = (points[-1][0] - points[0][0]) * run.env_steps / (points[-1][1] - points[0][1])
-        step_s = (points[-1][0] - points[0][0]) / (len(points) - 1)
-        run.compile_s = max(0.0, points[0][0] - step_s)  # first step minus one step's time
+    _brax_timing(run, points, time.perf_counter() - t0)
     run.extra["config"] = {k: v for k, v in config.items()}
     run.extra["network"] = "policy 64-64 tanh, value 64-64 tanh, normal (log σ, state-independent, init 1.0)"
     run.extra["compile_s_is_estimate"] = True
     return run
 
 
-def main() -> None:
+def _ratio(ra: dict, rb: dict, n: int, key: str) -> dict:
+    return {
+        "trainer": "ratio armjax/brax",
+        "num_envs": n,
+        "env_steps_per_s": ra["env_steps_per_s"] / rb["env_steps_per_s"] if rb["env_steps_per_s"] else None,
+        key: rb[key] / ra[key] if ra[key] and rb[key] else None,
+        "notes": "steps/s: armjax ÷ brax; time: brax ÷ armjax (None if either not reached)",
+    }
+
+
+def _parse() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     on_cpu = jax.default_backend() == "cpu"
     p.add_argument("--env", default="arm_reach")
@@ -200,7 +225,11 @@ def main() -> None:
     p.add_argument("--skip-armjax", action="store_true")
     p.add_argument("--skip-brax", action="store_true")
     p.add_argument("--tag", default=None)
-    args = p.parse_args()
+    return p.parse_args()
+
+
+def main() -> None:
+    args = _parse()
 
     shimmed = _install_device_put_replicated_shim()
     armjax_physics = "mjx" if args.gpu else "mujoco"
@@ -226,14 +255,7 @@ def main() -> None:
         if b is not None:
             print_table([{k: v for k, v in b.row().items() if k != "config"}])
         if a and b:
-            ra, rb = a.row(), b.row()
-            ratios.append({
-                "trainer": "ratio armjax/brax",
-                "num_envs": n,
-                "env_steps_per_s": ra["env_steps_per_s"] / rb["env_steps_per_s"] if rb["env_steps_per_s"] else None,
-                key: rb[key] / ra[key] if ra[key] and rb[key] else None,
-                "notes": "steps/s: armjax ÷ brax; time: brax ÷ armjax (None if either not reached)",
-            })
+            ratios.append(_ratio(a.row(), b.row(), n, key))
 
     rows = [r.row() for r in runs] + ratios
     print_table([{k: r.get(k) for k in ("trainer", "num_envs", "env_steps_per_s", "first_step_s", key, "max_success")} for r in rows])

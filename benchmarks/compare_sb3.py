@@ -118,25 +118,11 @@ def sb3_hyperparameters(recipe: str, n_envs: int, samples: int) -> dict[str, Any
     raise ValueError(f"--sb3-recipe {recipe!r}; choose one of {SB3_RECIPES}")
 
 
-def run_sb3(args) -> Run:
-    import torch
-    from stable_baselines3 import PPO
+def _success_log(run: Run, t0: float, budget: float):
+    """An SB3 callback: success over the episodes that ended in each rollout; stops at target or budget."""
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    # JAX/MuJoCo (the env) and torch share the cores: one torch thread was
-    # about 4x faster than torch's default on 2 cores (oversubscription)
-    torch.set_num_threads(args.torch_threads)
-    t0 = time.perf_counter()
-    n = args.sb3_envs
-    hp = sb3_hyperparameters(args.sb3_recipe, n, args.sb3_samples)
-    venv = VecNormalize(make_sb3_vec_env(n, args.env, args.seed), norm_obs=True, norm_reward=False, gamma=0.99)
-    run = Run(f"sb3 ({args.sb3_recipe})", n, "mujoco")
-    run.extra["torch_threads"] = torch.get_num_threads()
 
     class SuccessLog(BaseCallback):
-        """Success over the episodes that ended during each rollout; stops at target or budget."""
-
         def __init__(self):
             super().__init__()
             self.ended = 0
@@ -150,7 +136,7 @@ def run_sb3(args) -> Run:
                     self.succeeded += int(info.get("is_success", False))
             if run.first_step_s is None:
                 run.first_step_s = time.perf_counter() - t0
-            return not self.stop and time.perf_counter() - t0 < args.sb3_budget
+            return not self.stop and time.perf_counter() - t0 < budget
 
         def _on_rollout_end(self) -> None:
             now = time.perf_counter() - t0
@@ -160,6 +146,24 @@ def run_sb3(args) -> Run:
             self.ended = self.succeeded = 0
             if run.time_to()[0] is not None:
                 self.stop = True  # the next _on_step ends learn()
+
+    return SuccessLog()
+
+
+def run_sb3(args) -> Run:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    # JAX/MuJoCo (the env) and torch share the cores: one torch thread was
+    # about 4x faster than torch's default on 2 cores (oversubscription)
+    torch.set_num_threads(args.torch_threads)
+    t0 = time.perf_counter()
+    n = args.sb3_envs
+    hp = sb3_hyperparameters(args.sb3_recipe, n, args.sb3_samples)
+    venv = VecNormalize(make_sb3_vec_env(n, args.env, args.seed), norm_obs=True, norm_reward=False, gamma=0.99)
+    run = Run(f"sb3 ({args.sb3_recipe})", n, "mujoco")
+    run.extra["torch_threads"] = torch.get_num_threads()
 
     model = PPO(
         "MlpPolicy",
@@ -171,7 +175,7 @@ def run_sb3(args) -> Run:
         verbose=0,
     )
     t_learn = time.perf_counter()
-    model.learn(total_timesteps=args.sb3_max_steps, callback=SuccessLog())
+    model.learn(total_timesteps=args.sb3_max_steps, callback=_success_log(run, t0, args.sb3_budget))
     now = time.perf_counter()
     run.wall_s = now - t0
     run.train_s = now - t_learn
