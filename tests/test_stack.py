@@ -143,3 +143,5 @@ def test_bad_banks_and_arguments_are_clear_errors(tmp_path, capsys):
     assert "planner='Dijkstra'" in capsys.readouterr().err
     assert planning_main(["run", str(tmp_path), "--task", "arm_reach_nowhere"]) == 2
     assert "unknown environment 'arm_reach_nowhere'" in capsys.readouterr().err
+    assert planning_main(["bank", "-o", str(tmp_path / "b.npz"), "--acceleration", "0"]) == 2
+    assert "acceleration=0.0: must be > 0" in capsys.readouterr().err

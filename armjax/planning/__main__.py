@@ -32,12 +32,16 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--scenes", type=int, default=8192)
     b.add_argument("--seed", type=int, default=1, help="scene seed (the held-out set uses its own)")
     b.add_argument("--planner", default=stack.OMPLConfig.planner)
+    b.add_argument("--acceleration", type=float, default=stack.TimingConfig.acceleration,
+                   help="TOPP-RA's joint acceleration limit, rad/s² (lower: slower ramps the servos follow closer)")
     r = sub.add_parser("run", help="IK → OMPL → spline + TOPP-RA → tracking policy, on held-out scenes")
     r.add_argument("run_dir", type=Path)
     r.add_argument("--episodes", type=int, default=1000)
     r.add_argument("--task", default=stack.HELD_OUT_TASK, help="the task whose held-out scenes are played")
     r.add_argument("--hard", action="store_true", help="the hard set: an obstacle on the straight line")
     r.add_argument("--planner", default=stack.OMPLConfig.planner)
+    r.add_argument("--acceleration", type=float, default=stack.TimingConfig.acceleration,
+                   help="TOPP-RA's joint acceleration limit, rad/s²")
     r.add_argument("--video", type=Path, default=None, help="an mp4 of the first episodes: plan and execution")
     r.add_argument("--video-episodes", type=int, default=4)
     r.add_argument("--json", type=Path, default=None)
@@ -47,7 +51,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        config = stack.BankConfig(ompl=stack.OMPLConfig(planner=args.planner))
+        config = stack.BankConfig(ompl=stack.OMPLConfig(planner=args.planner),
+                                  timing=stack.TimingConfig(acceleration=args.acceleration))
         if args.command == "bank":
             if args.scenes < 1:
                 raise ValueError(f"--scenes={args.scenes}: must be >= 1")

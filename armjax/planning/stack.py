@@ -22,6 +22,7 @@ from armjax.envs.reach import track
 from armjax.evaluate import make_actor, rollout_episodes
 from armjax.planning.bank import BankConfig, BankStats, plan_bank, select
 from armjax.planning.planners import OMPLConfig
+from armjax.planning.trajectory import TimingConfig
 from armjax.render import episode_frames, write_video
 
 
@@ -164,4 +165,4 @@ def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfi
 
 
 __all__ = ["HELD_OUT_TASK", "BankConfig", "BankStats", "OMPLConfig", "Pushed", "held_out", "open_loop", "play",
-           "run", "straight_blocked", "tracking_states", "write_stack_video", "write_training_bank"]
+           "run", "straight_blocked", "TimingConfig", "tracking_states", "write_stack_video", "write_training_bank"]
