@@ -85,12 +85,15 @@ def plan_bank(env: Env, scenes: State, config: BankConfig = BankConfig(), progre
     ik_s = time.perf_counter() - t0
     path = np.zeros((n, horizon, starts.shape[1]), np.float32)
     planned, plan_s, steps = np.zeros(n, bool), np.zeros(n), np.zeros(n, np.int32)
+    # one copy to the host: slicing a device pytree costs a dispatch per leaf
+    # and scene (13 ms a scene on 2 cores), which is not planning
+    host = jax.device_get(scenes)
     for i in tqdm(range(n), desc="plan", unit="scene", disable=not progress):
         t0 = time.perf_counter()
         goals = ik.qpos[i][ik.valid[i]]
         traj = None
         if len(goals):
-            _, traj = plan_trajectory(env, _one(scenes, i), config.ompl, goals, config.spline, config.timing)
+            _, traj = plan_trajectory(env, _one(host, i), config.ompl, goals, config.spline, config.timing)
         plan_s[i] = time.perf_counter() - t0
         q = starts[i][None] if traj is None else traj.q
         planned[i], steps[i] = traj is not None, 0 if traj is None else len(q)

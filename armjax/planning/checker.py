@@ -63,7 +63,8 @@ class Checker:
     def __init__(self, env: Env, obstacles: dict | None, config: CheckConfig = CheckConfig(), chunk: int = 64):
         if chunk < 16:
             raise ValueError(f"chunk={chunk}: must be >= 16")
-        self.obstacles = obstacles
+        # on the device once, not converted again on every call
+        self.obstacles = None if obstacles is None else jax.device_put(obstacles)
         self.config = config
         self.chunk = chunk
         self._free = _free_fn(env, config.margin)
