@@ -8,7 +8,10 @@
 Each seed runs the shipped command in a fresh process (as a user would: Python
 start-up, imports, Hydra, the compiles, training, checkpoints and the run's own
 final evaluation all count; `compile_cache=null`, so no earlier run's
-compiles help), and its wall-clock time is taken from outside. The trained
+compiles help), and its wall-clock time is taken from outside. With
+`--compile-cache DIR` the runs share a persistent compile cache there, as a
+user's runs share the default one: each seed after the first is a second
+start, its programs loaded from the cache. The trained
 policy then plays the fixed held-out scene set (`armjax.scenes`, 1000 scenes
 drawn from a seed training never uses; with 1-3 obstacles for the obstacle
 tasks) deterministically. Goals: success ≥ 98 % (arm_reach_obstacles_workspace
@@ -46,10 +49,11 @@ HELDOUT_KEYS = ("collision_table_rate", "collision_self_rate", "collision_obstac
                 "reach_speed_p50", "reach_speed_p95", "overshoot_p95", "final_distance_mean")
 
 
-def run_seed(env: str, seed: int, runs_dir: Path, overrides: list[str], timeout: float) -> dict:
+def run_seed(env: str, seed: int, runs_dir: Path, overrides: list[str], timeout: float,
+             cache: Path | None = None) -> dict:
     name = f"{env}-seed{seed}"
     cmd = [sys.executable, "train.py", f"env={env}", f"seed={seed}", f"runs_dir={runs_dir}",
-           f"run_name={name}", "progress=false", "compile_cache=null", *overrides]
+           f"run_name={name}", "progress=false", f"compile_cache={cache or 'null'}", *overrides]
     print("$", " ".join(cmd), flush=True)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
@@ -67,6 +71,7 @@ def run_seed(env: str, seed: int, runs_dir: Path, overrides: list[str], timeout:
     failures = heldout.get("failures", {})
     return {
         "seed": seed,
+        "compile_cache": cache is not None,
         "success": heldout["success_rate"],
         "collision": heldout["collision_rate"],
         "timeouts": failures.get("timeouts"),
@@ -85,6 +90,8 @@ def main() -> None:
     p.add_argument("--runs-dir", type=Path, default=None, help="where the runs go (default: a temporary folder)")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds per training command")
     p.add_argument("--tag", default=None, help="suffix of the results file (default: machine)")
+    p.add_argument("--compile-cache", type=Path, default=None,
+                   help="a persistent compile cache the runs share (default: none, every run compiles)")
     p.add_argument("overrides", nargs="*", help="extra train.py overrides, after `--`")
     args = p.parse_args()
 
@@ -92,7 +99,8 @@ def main() -> None:
         runs_dir = (args.runs_dir or Path(tmp)).resolve()
         rows = []
         for seed in args.seeds:
-            rows.append(run_seed(args.env, seed, runs_dir, args.overrides, args.timeout))
+            cache = args.compile_cache and args.compile_cache.resolve()
+            rows.append(run_seed(args.env, seed, runs_dir, args.overrides, args.timeout, cache))
             print_table(rows[-1:], header=len(rows) == 1)
     kind = "cpu" if jax.default_backend() == "cpu" else "gpu"  # only now: see run_seed
     med = {k: statistics.median(r[k] for r in rows) for k in ("success", "collision", "wall_s")}

@@ -189,7 +189,7 @@ def _command_section(found: dict, task: str) -> list[str]:
             lines += ["Commands: " + doc["config"]["commands"], ""]
         columns = ["seed", "physics", "num_envs", "success", "collision", "timeouts", "wall_s", "setup_s",
                    "compile_s", "train_s", "checkpoint_s", "eval_s"]
-        columns += [c for c in HELDOUT_COLS if any(c in r for r in doc["rows"])]
+        columns += [c for c in ["compile_cache"] + HELDOUT_COLS if any(c in r for r in doc["rows"])]
         lines += table(doc["rows"], columns) + [""]
         if doc.get("median"):
             g, met = doc.get("goals", {}), doc.get("seeds_meeting", {})
