@@ -3,13 +3,14 @@
     python -m armjax.planning bank -o banks/arm_track.npz [--scenes 8192] [--seed 1]
     python -m armjax.planning run runs/<track_policy> [--episodes 1000] [--video out.mp4]
     python -m armjax.planning bank --env arm_reach_obstacles_workspace -o banks/arm_track_workspace.npz
-    python -m armjax.planning run runs/<arm_track_workspace policy> --task arm_reach_obstacles_workspace
+    python -m armjax.planning run runs/<arm_track_workspace policy> --task arm_reach_obstacles_workspace --acceleration 4
 
 `bank` plans training scenes for `arm_track` (IK → OMPL → spline + TOPP-RA).
 `run` plays the whole stack on the held-out scenes of `--task`: each scene's
 Cartesian target goes through IK, OMPL and the timing, and the tracking
 policy follows the trajectory; it prints (and with --json writes) success,
-collisions by kind and planning time.
+collisions by kind and planning time. Across the workspace, plans timed at
+4 rad/s² (`--acceleration 4`) halve the collisions of the default 8 (REPORT.md).
 """
 
 from __future__ import annotations
