@@ -100,7 +100,7 @@ def _brax_networks():
 
 
 def _brax_config(args, num_envs: int, num_timesteps: int, num_epochs: int, samples: int) -> dict:
-    """Brax PPO's arguments, each set as armjax's own PPO sets it."""
+    """Brax PPO's arguments: the settings both trainers have as armjax's run sets them (SHARED)."""
     return dict(
         num_timesteps=num_timesteps,
         num_envs=num_envs,

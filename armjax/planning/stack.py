@@ -164,5 +164,5 @@ def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfi
             **stats.summary(), "tracking": result}
 
 
-__all__ = ["HELD_OUT_TASK", "BankConfig", "BankStats", "OMPLConfig", "Pushed", "held_out", "open_loop", "play",
-           "run", "straight_blocked", "TimingConfig", "tracking_states", "write_stack_video", "write_training_bank"]
+__all__ = ["HELD_OUT_TASK", "BankConfig", "BankStats", "OMPLConfig", "Pushed", "TimingConfig", "held_out", "open_loop",
+           "play", "run", "straight_blocked", "tracking_states", "write_stack_video", "write_training_bank"]
