@@ -97,9 +97,9 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         runs_dir = (args.runs_dir or Path(tmp)).resolve()
+        cache = args.compile_cache and args.compile_cache.resolve()
         rows = []
         for seed in args.seeds:
-            cache = args.compile_cache and args.compile_cache.resolve()
             rows.append(run_seed(args.env, seed, runs_dir, args.overrides, args.timeout, cache))
             print_table(rows[-1:], header=len(rows) == 1)
     kind = "cpu" if jax.default_backend() == "cpu" else "gpu"  # only now: see run_seed

@@ -26,23 +26,22 @@ from armjax.planning import stack
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m armjax.planning", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    planning = argparse.ArgumentParser(add_help=False)  # the options both commands plan with
+    planning.add_argument("--planner", default=stack.OMPLConfig.planner)
+    planning.add_argument("--acceleration", type=float, default=stack.TimingConfig.acceleration,
+                          help="TOPP-RA's joint acceleration limit, rad/s² (lower: ramps the servos follow closer)")
     sub = p.add_subparsers(dest="command", required=True)
-    b = sub.add_parser("bank", help="plan a scene bank for arm_track")
+    b = sub.add_parser("bank", parents=[planning], help="plan a scene bank for arm_track")
     b.add_argument("-o", "--output", type=Path, required=True)
     b.add_argument("--env", default="arm_reach_obstacles", help="the task whose scenes are planned")
     b.add_argument("--scenes", type=int, default=8192)
     b.add_argument("--seed", type=int, default=1, help="scene seed (the held-out set uses its own)")
-    b.add_argument("--planner", default=stack.OMPLConfig.planner)
-    b.add_argument("--acceleration", type=float, default=stack.TimingConfig.acceleration,
-                   help="TOPP-RA's joint acceleration limit, rad/s² (lower: slower ramps the servos follow closer)")
-    r = sub.add_parser("run", help="IK → OMPL → spline + TOPP-RA → tracking policy, on held-out scenes")
+    r = sub.add_parser("run", parents=[planning],
+                       help="IK → OMPL → spline + TOPP-RA → tracking policy, on held-out scenes")
     r.add_argument("run_dir", type=Path)
     r.add_argument("--episodes", type=int, default=1000)
     r.add_argument("--task", default=stack.HELD_OUT_TASK, help="the task whose held-out scenes are played")
     r.add_argument("--hard", action="store_true", help="the hard set: an obstacle on the straight line")
-    r.add_argument("--planner", default=stack.OMPLConfig.planner)
-    r.add_argument("--acceleration", type=float, default=stack.TimingConfig.acceleration,
-                   help="TOPP-RA's joint acceleration limit, rad/s²")
     r.add_argument("--video", type=Path, default=None, help="an mp4 of the first episodes: plan and execution")
     r.add_argument("--video-episodes", type=int, default=4)
     r.add_argument("--json", type=Path, default=None)

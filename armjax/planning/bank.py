@@ -77,17 +77,17 @@ def plan_bank(env: Env, scenes: State, config: BankConfig = BankConfig(), progre
     from tqdm.auto import tqdm
 
     n, horizon = int(scenes.obs.shape[0]), env.episode_length
-    obstacles = scenes.info.get("obstacles")
-    starts = np.asarray(scenes.physics.ctrl, np.float64)
-    t0 = time.perf_counter()
-    ik = jax.device_get(solve_ik(env, scenes.info["target"], obstacles, scenes.physics.ctrl, config=config.ik,
-                                 key=jax.random.PRNGKey(config.seed)))
-    ik_s = time.perf_counter() - t0
-    path = np.zeros((n, horizon, starts.shape[1]), np.float32)
-    planned, plan_s, steps = np.zeros(n, bool), np.zeros(n), np.zeros(n, np.int32)
     # one copy to the host: slicing a device pytree costs a dispatch per leaf
     # and scene (13 ms a scene on 2 cores), which is not planning
     host = jax.device_get(scenes)
+    obstacles = host.info.get("obstacles")
+    starts = np.asarray(host.physics.ctrl, np.float64)
+    t0 = time.perf_counter()
+    ik = jax.device_get(solve_ik(env, scenes.info["target"], scenes.info.get("obstacles"), scenes.physics.ctrl,
+                                 config=config.ik, key=jax.random.PRNGKey(config.seed)))
+    ik_s = time.perf_counter() - t0
+    path = np.zeros((n, horizon, starts.shape[1]), np.float32)
+    planned, plan_s, steps = np.zeros(n, bool), np.zeros(n), np.zeros(n, np.int32)
     for i in tqdm(range(n), desc="plan", unit="scene", disable=not progress):
         t0 = time.perf_counter()
         goals = ik.qpos[i][ik.valid[i]]
@@ -98,9 +98,9 @@ def plan_bank(env: Env, scenes: State, config: BankConfig = BankConfig(), progre
         q = starts[i][None] if traj is None else traj.q
         planned[i], steps[i] = traj is not None, 0 if traj is None else len(q)
         path[i] = _padded(q, horizon)
-    bank = {"start": starts.astype(np.float32), "target": np.asarray(scenes.info["target"]),
+    bank = {"start": starts.astype(np.float32), "target": np.asarray(host.info["target"]),
             "goal_qpos": path[:, -1], "path": path, "length": np.maximum(np.minimum(steps, horizon), 1),
-            "obstacles": None if obstacles is None else jax.device_get(obstacles)}
+            "obstacles": obstacles}
     return bank, BankStats(planned, np.asarray(ik.valid.any(-1)), ik_s, plan_s, steps)
 
 
