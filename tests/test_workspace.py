@@ -154,3 +154,29 @@ def test_evaluation_reports_reach_speed_overshoot_and_collision_kinds(reach_env)
         assert key in summary
     assert summary["reach_rate"] > 0.5 and summary["reach_speed_p50"] > env.config.settle_speed
     assert summary["collision_obstacle_rate"] == 0.0
+
+
+def test_the_self_guard_holds_commands_into_the_arm_and_lets_it_back_out():
+    env = envs.make("arm_reach", physics="mujoco", self_guard=0.01)
+    clearance = jax.jit(env.self_clearance)
+
+    def folded(angle):  # the forearm folding back onto the upper arm as joint 3 grows
+        q = np.asarray(env.scene.home, np.float32).copy()
+        q[2] = angle
+        return q
+
+    lo, hi = float(env.scene.home[2]), 3.0  # clear at home, colliding at 3.0
+    for _ in range(30):  # the angle at which the links are 1.2 cm apart
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if float(clearance(jnp.asarray(folded(mid)))) > 0.012 else (lo, mid)
+    s = _state_at(env, folded(lo), [0.3, 0.0, 0.5])
+    step = jax.jit(env.step_episode)
+    closer = np.eye(6, dtype=np.float32)[2]
+    held = step(s, jnp.asarray(closer))
+    assert float(held.metrics["self_guard"]) == 1.0
+    np.testing.assert_array_equal(held.physics.ctrl, s.physics.ctrl)
+    back = step(s, jnp.asarray(-closer))
+    assert float(back.metrics["self_guard"]) == 0.0
+    assert float(back.physics.ctrl[2]) < float(s.physics.ctrl[2])
+    with pytest.raises(ValueError, match="self_guard=-0.1"):
+        envs.make("arm_reach", physics="mujoco", self_guard=-0.1)

@@ -69,6 +69,10 @@ class ReachConfig:
     # scales the obstacles'), so the policy sees itself coming close to itself
     self_clearance_obs: bool = False
     self_proximity_margin: float = 0.01  # m, for the "self_proximity" reward term
+    # m: a command that would bring two checked links closer than this, and
+    # closer than the current targets have them, is not applied (the targets
+    # hold), so the arm cannot drive itself into itself; null: off
+    self_guard: float | None = None
     # "touch": success, and the episode's end, at the first step within
     # success_radius; "settle": the end effector must stay within the radius,
     # slower than settle_speed (m/s), for settle_steps control steps
@@ -135,6 +139,9 @@ class ReachConfig:
         schema.check(self, LIMITS, "env.")
         if self.self_clearance_obs and not self.self_collision:
             raise ValueError("env.self_clearance_obs=true needs env.self_collision=true (the pairs it observes)")
+        if self.self_guard is not None and (self.self_guard < 0 or not self.self_collision):
+            raise ValueError(f"env.self_guard={self.self_guard}: needs env.self_collision=true and a margin >= 0 m "
+                             "(or null: off)")
         for key, choices in (("target_region", TARGET_REGIONS), ("start_region", TARGET_REGIONS),
                              ("success_mode", SUCCESS_MODES)):
             if getattr(self, key) not in choices:

@@ -27,7 +27,7 @@ from armjax.mjcf import load_model
 # episode metrics every step reports, besides one "reward/<term>" per term
 _METRICS = ("distance", "success", "collision", "episode_end", "episode_return", "episode_length",
             "nan_actions", "physics_resets", "reached", "ee_speed", "collision_table", "collision_obstacle",
-            "collision_self")
+            "collision_self", "self_guard")
 
 
 def check_config(config: ReachConfig, nu: int) -> None:
@@ -285,6 +285,16 @@ class ArmReach(Env):
             applied = jnp.clip(applied + self.config.action_noise * jax.random.normal(k_act, applied.shape), -1.0, 1.0)
         return applied, k_obs
 
+    def _guarded(self, ctrl: jax.Array, new: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(the targets to apply, whether the guard held them): `self_guard`
+        keeps `ctrl` where `new` would bring two links within its margin and
+        closer than `ctrl` has them (moving apart is always let through)."""
+        if self.config.self_guard is None:
+            return new, jnp.zeros((), bool)
+        own_new, own_now = self.self_clearance(new), self.self_clearance(ctrl)
+        held = (own_new < self.config.self_guard) & (own_new < own_now)
+        return jnp.where(held, ctrl, new), held
+
     def _integrate(self, p: PhysicsState, ctrl: jax.Array, info: dict) -> tuple[PhysicsState, jax.Array]:
         """(the next physics state, whether it diverged): a diverged arm is put
         back where it was, at rest; the episode then ends."""
@@ -361,7 +371,8 @@ class ArmReach(Env):
             share = track.residual_share(self.bank, scene, step, self.config.track_fade, self.config.track_residual)
             ff = track.feedforward(self.bank, scene, step, state.physics.ctrl, self.step_size)
             applied = jnp.clip(share * applied + ff, -1.0, 1.0)
-        phys, diverged = self._integrate(state.physics, self.commanded(state.physics.ctrl, applied), info)
+        ctrl, guarded = self._guarded(state.physics.ctrl, self.commanded(state.physics.ctrl, applied))
+        phys, diverged = self._integrate(state.physics, ctrl, info)
         step = state.info["step"] + 1
         obs, geo = self._observe(phys, {**info, "prev_action": action, "step": step}, k_obs)
         if self.config.history > 1:
@@ -384,6 +395,7 @@ class ArmReach(Env):
             episode_end=done, episode_return=jnp.where(done > 0, episode_return, 0.0),
             episode_length=jnp.where(done > 0, step, 0).astype(jnp.float32),
             nan_actions=(~finite).any().astype(jnp.float32), physics_resets=diverged.astype(jnp.float32),
+            self_guard=guarded.astype(jnp.float32),
             **{k: v.astype(jnp.float32) for k, v in reach.items()},
             **{f"collision_{k}": v.astype(jnp.float32) for k, v in hits.items()},
         )
