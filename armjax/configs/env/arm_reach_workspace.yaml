@@ -19,6 +19,10 @@ sample_candidates: 64
 # 10-step streak a settle needs is learnt step by step; links within 1 cm of
 # each other cost (self-collisions are most of the remaining failures)
 reward_scales: {collision: -50.0, collision_horizon: 1.0, hold: 0.5, self_proximity: -0.5}
+# the penalty alone leaves 2-5 self-collisions in 1000 episodes: a command
+# that would bring two links within 5 mm of each other, and closer than now,
+# is held (benchmarks/results/choices.md)
+self_guard: 0.005
 # the end-effector-to-target vector at centimetre scale: settling within 2 cm
 # needs it resolved where the workspace-scaled one is nearly zero
 target_fine_scale: 0.05

@@ -17,3 +17,5 @@ sample_candidates: 64
 # each slow step within the radius pays (the settle recipe of
 # arm_reach_workspace); links within 1 cm of each other cost
 reward_scales: {hold: 0.5, self_proximity: -0.5}
+# arm_reach_workspace's guard: commands into the arm itself are held
+self_guard: 0.005
