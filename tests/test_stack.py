@@ -40,6 +40,16 @@ def test_bank_plans_clear_trajectories_to_the_cartesian_targets(planned):
     assert (bank["path"][i, bank["length"][i]:] == bank["path"][i, bank["length"][i] - 1]).all()
 
 
+def test_planning_over_worker_processes_gives_the_same_bank(planned):
+    env, scenes, bank, stats, _ = planned
+    again, stats2 = plan_bank(env, scenes, progress=False, workers=2)
+    for k in ("start", "goal_qpos", "path", "length"):
+        np.testing.assert_array_equal(again[k], bank[k], err_msg=k)
+    np.testing.assert_array_equal(stats2.planned, stats.planned)
+    with pytest.raises(ValueError, match="workers=0"):
+        plan_bank(env, scenes, progress=False, workers=0)
+
+
 def _starts(env):
     """The first state of each bank scene, in order."""
     return jax.vmap(lambda k, i: env.reset(k, None, i))(jax.random.split(jax.random.PRNGKey(0), SCENES),
@@ -145,3 +155,5 @@ def test_bad_banks_and_arguments_are_clear_errors(tmp_path, capsys):
     assert "unknown environment 'arm_reach_nowhere'" in capsys.readouterr().err
     assert planning_main(["bank", "-o", str(tmp_path / "b.npz"), "--acceleration", "0"]) == 2
     assert "acceleration=0.0: must be > 0" in capsys.readouterr().err
+    assert planning_main(["run", str(tmp_path), "--workers", "0"]) == 2
+    assert "--workers=0: must be >= 1" in capsys.readouterr().err

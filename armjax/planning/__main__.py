@@ -1,6 +1,6 @@
 """The planner-guided stack from the command line.
 
-    python -m armjax.planning bank -o banks/arm_track.npz [--scenes 8192] [--seed 1]
+    python -m armjax.planning bank -o banks/arm_track.npz [--scenes 8192] [--seed 1] [--workers 2]
     python -m armjax.planning run runs/<track_policy> [--episodes 1000] [--video out.mp4]
     python -m armjax.planning bank --env arm_reach_obstacles_workspace -o banks/arm_track_workspace.npz
     python -m armjax.planning run runs/<arm_track_workspace policy> --task arm_reach_obstacles_workspace --acceleration 4
@@ -30,6 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     planning.add_argument("--planner", default=stack.OMPLConfig.planner)
     planning.add_argument("--acceleration", type=float, default=stack.TimingConfig.acceleration,
                           help="TOPP-RA's joint acceleration limit, rad/s² (lower: ramps the servos follow closer)")
+    planning.add_argument("--workers", type=int, default=1,
+                          help="processes that plan scenes side by side (each starts in a few seconds)")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bank", parents=[planning], help="plan a scene bank for arm_track")
     b.add_argument("-o", "--output", type=Path, required=True)
@@ -51,15 +53,17 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        if args.workers < 1:
+            raise ValueError(f"--workers={args.workers}: must be >= 1")
         config = stack.BankConfig(ompl=stack.OMPLConfig(planner=args.planner),
                                   timing=stack.TimingConfig(acceleration=args.acceleration))
         if args.command == "bank":
             if args.scenes < 1:
                 raise ValueError(f"--scenes={args.scenes}: must be >= 1")
-            summary = stack.write_training_bank(args.output, args.env, args.scenes, args.seed, config)
+            summary = stack.write_training_bank(args.output, args.env, args.scenes, args.seed, config, args.workers)
         else:
             summary = stack.run(args.run_dir, args.episodes, args.hard, config, args.video, args.video_episodes,
-                                args.task)
+                                args.task, args.workers)
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

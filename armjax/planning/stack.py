@@ -30,13 +30,14 @@ from armjax.render import episode_frames, write_video
 HELD_OUT_TASK = "arm_reach_obstacles"
 
 
-def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: BankConfig = BankConfig()
-                        ) -> dict[str, Any]:
-    """Plans `n` scenes of `env_name` from `seed` and writes those with a plan to `path`."""
+def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: BankConfig = BankConfig(),
+                        workers: int = 1) -> dict[str, Any]:
+    """Plans `n` scenes of `env_name` from `seed` (over `workers` processes)
+    and writes those with a plan to `path`."""
     if seed == scenes.HELDOUT_SEED:
         raise ValueError(f"--seed={seed} is the held-out scenes' seed; train on other scenes")
     env = envs.make(env_name)
-    bank, stats = plan_bank(env, scenes.scene_set(env, n, seed), config)
+    bank, stats = plan_bank(env, scenes.scene_set(env, n, seed), config, workers=workers)
     track.save_bank(path, select(bank, stats.planned))
     return {"bank": str(path), "env": env_name, "seed": seed, **stats.summary()}
 
@@ -144,16 +145,18 @@ def write_stack_video(env: Env, act: Callable[[State, jax.Array], jax.Array], st
 
 
 def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfig(),
-        video: Path | None = None, video_episodes: int = 4, task: str = HELD_OUT_TASK) -> dict[str, Any]:
-    """The whole stack on the held-out scenes of `task`: figures of the
-    tracking policy and of the planning that fed it."""
+        video: Path | None = None, video_episodes: int = 4, task: str = HELD_OUT_TASK,
+        workers: int = 1) -> dict[str, Any]:
+    """The whole stack on the held-out scenes of `task` (planned over
+    `workers` processes): figures of the tracking policy and of the planning
+    that fed it."""
     envs.make_config(task)  # an unknown task fails before the policy loads
     policy_run = load_run(run_dir)
     if policy_run.env.bank is None:
         raise ValueError(f"{run_dir} is not a tracking policy (its env has no track_bank)")
     plain = envs.make(task, physics=policy_run.env.config.physics)
     held = held_out(plain, episodes, hard)
-    bank, stats = plan_bank(plain, held, config)
+    bank, stats = plan_bank(plain, held, config, workers=workers)
 
     env, states = tracking_states(policy_run.env, bank, Path(run_dir))
     act = make_actor(policy_run.trainer, policy_run.params, policy_run.obs_stats, True)
