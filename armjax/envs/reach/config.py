@@ -71,7 +71,7 @@ class ReachConfig:
     self_proximity_margin: float = 0.01  # m, for the "self_proximity" reward term
     # m: a command that would bring two checked links closer than this, and
     # closer than the current targets have them, is not applied (the targets
-    # hold), so the arm cannot drive itself into itself; null: off
+    # hold): the arm is never commanded into itself; null: off
     self_guard: float | None = None
     # "touch": success, and the episode's end, at the first step within
     # success_radius; "settle": the end effector must stay within the radius,
