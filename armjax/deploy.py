@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from armjax import normalize
+from armjax import geometry, normalize
 from armjax.artifacts import Run
 from armjax.envs.base import Env, State
 
@@ -211,7 +211,7 @@ def safety_filter(env: Env, config: SafetyConfig = SafetyConfig()) -> Callable[[
         own = jax.vmap(env.self_clearance)(targets)
         now, own_now = margins[-1], own[-1]  # the last fraction holds the current targets
         # the world's margin kept (or not shrunk), and the links kept apart (or not closer)
-        ok = ((margins >= config.min_clearance) | (margins >= now)) & ((own >= 0.0) | (own >= own_now))
+        ok = geometry.keeps_clear(margins, now, config.min_clearance) & geometry.keeps_clear(own, own_now, 0.0)
         fraction = fractions[jnp.argmax(ok)]
         return fraction * action, {"nonfinite": ~finite, "fraction": fraction}
 

@@ -12,6 +12,13 @@ from jax import Array
 _EPS = 1e-9
 
 
+def keeps_clear(new: Array, now: Array, margin: float) -> Array:
+    """Whether a move to clearance `new` is allowed from clearance `now`: it
+    keeps at least `margin`, or does not come closer than it is (a safety
+    rule: moving apart is always let through)."""
+    return (new >= margin) | (new >= now)
+
+
 def point_segment_distance(p: Array, a: Array, b: Array) -> Array:
     """Distance from point p to segment ab; all (..., 3)."""
     ab = b - a

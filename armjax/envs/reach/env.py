@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from armjax import kinematics, physics as physics_lib
+from armjax import geometry, kinematics, physics as physics_lib
 from armjax.envs import rng, robust
 from armjax.envs.base import Env, PhysicsState, State
 from armjax.envs.reach import observation, rewards, track
@@ -291,8 +291,7 @@ class ArmReach(Env):
         closer than `ctrl` has them (moving apart is always let through)."""
         if self.config.self_guard is None:
             return new, jnp.zeros((), bool)
-        own_new, own_now = self.self_clearance(new), self.self_clearance(ctrl)
-        held = (own_new < self.config.self_guard) & (own_new < own_now)
+        held = ~geometry.keeps_clear(self.self_clearance(new), self.self_clearance(ctrl), self.config.self_guard)
         return jnp.where(held, ctrl, new), held
 
     def _integrate(self, p: PhysicsState, ctrl: jax.Array, info: dict) -> tuple[PhysicsState, jax.Array]:
