@@ -1,0 +1,109 @@
+"""The planner-guided recipe on the workspace, timed whole: bank, training, held-out run.
+
+    python benchmarks/stack.py                                  # seeds 0 1, all cores
+    python benchmarks/stack.py --seeds 0 --workers 2
+    python benchmarks/stack.py --scenes 64 --episodes 20 -- total_env_steps=2e5   # a smoke run
+
+The three shipped commands, each in a fresh process and timed from outside:
+
+    python -m armjax.planning bank --env arm_reach_obstacles_workspace -o <bank> --workers W
+    python train.py env=arm_track_workspace env.track_bank=<bank> seed=S
+    python -m armjax.planning run <run> --task arm_reach_obstacles_workspace --acceleration 4 --workers W
+
+The bank does not depend on the policy's seed, so it is planned once and its
+time is counted in every seed's recipe (`wall_s` = bank + training + run).
+Goals (issue: reach anywhere): ≥ 95 % settled success and ≤ 1 % collisions
+on the 1000 held-out scenes; the recipe ≤ 10 min on one GPU, ≤ 60 min on a
+CPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import jax  # noqa: E402
+
+from benchmarks.common import print_table, write_results  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+TASK, TRACK = "arm_reach_obstacles_workspace", "arm_track_workspace"
+GOALS = {"success": 0.95, "collision": 0.01, "wall_s": {"cpu": 3600.0, "gpu": 600.0}}
+
+
+def _timed(cmd: list[str], timeout: float) -> tuple[float, str]:
+    print("$", " ".join(cmd), flush=True)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        sys.stderr.write(proc.stdout[-4000:] + proc.stderr[-4000:])
+        raise SystemExit(f"{cmd[1:4]} exited with {proc.returncode}")
+    return wall, proc.stdout
+
+
+def run_seed(seed: int, bank: Path, bank_s: float, runs_dir: Path, args: argparse.Namespace) -> dict:
+    name = f"{TRACK}-seed{seed}"
+    train_s, _ = _timed([sys.executable, "train.py", f"env={TRACK}", f"env.track_bank={bank}", f"seed={seed}",
+                         f"runs_dir={runs_dir}", f"run_name={name}", "progress=false", "compile_cache=null",
+                         *args.overrides], args.timeout)
+    summary = json.loads((runs_dir / name / "summary.json").read_text())
+    out = runs_dir / f"{name}-run.json"
+    run_s, _ = _timed([sys.executable, "-m", "armjax.planning", "run", str(runs_dir / name), "--task", TASK,
+                       "--acceleration", "4", "--workers", str(args.workers), "--episodes", str(args.episodes),
+                       "--json", str(out)], args.timeout)
+    stack = json.loads(out.read_text())
+    tracking = stack["tracking"]
+    return {
+        "seed": seed, "success": tracking["success_rate"], "collision": tracking["collision_rate"],
+        **{k: tracking.get(f"collision_{k}_rate") for k in ("table", "self", "obstacle")},
+        "planned": stack["planned"], "plan_ms_p50": stack["plan_ms_p50"],
+        "bank_s": round(bank_s, 1), "train_s": round(train_s, 1), "run_s": round(run_s, 1),
+        "wall_s": round(bank_s + train_s + run_s, 1), "physics": summary["physics"],
+        "env_steps": summary["env_steps"],
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    p.add_argument("--workers", type=int, default=os.cpu_count(), help="planning processes (default: all cores)")
+    p.add_argument("--scenes", type=int, default=8192, help="training bank scenes")
+    p.add_argument("--episodes", type=int, default=1000, help="held-out scenes")
+    p.add_argument("--runs-dir", type=Path, default=None, help="where the bank and runs go (default: a temporary folder)")
+    p.add_argument("--timeout", type=float, default=3600.0, help="seconds per command")
+    p.add_argument("--tag", default=None, help="suffix of the results file (default: machine)")
+    p.add_argument("overrides", nargs="*", help="extra train.py overrides, after `--`")
+    args = p.parse_args()
+
+    with tempfile.TemporaryDirectory() as tmp:
+        runs_dir = (args.runs_dir or Path(tmp)).resolve()
+        runs_dir.mkdir(parents=True, exist_ok=True)
+        bank = runs_dir / f"{TRACK}.npz"
+        bank_s, _ = _timed([sys.executable, "-m", "armjax.planning", "bank", "--env", TASK, "-o", str(bank),
+                            "--scenes", str(args.scenes), "--workers", str(args.workers)], args.timeout)
+        rows = []
+        for seed in args.seeds:
+            rows.append(run_seed(seed, bank, bank_s, runs_dir, args))
+            print_table(rows[-1:], header=len(rows) == 1)
+    kind = "cpu" if jax.default_backend() == "cpu" else "gpu"  # only now: the commands need the accelerator
+    med = {k: statistics.median(r[k] for r in rows) for k in ("success", "collision", "wall_s")}
+    goals = {**GOALS, "wall_s": GOALS["wall_s"][kind]}
+    met = {k: sum(r[k] >= goals[k] if k == "success" else r[k] <= goals[k] for r in rows) for k in goals}
+    print(f"median over {len(rows)} seed(s): success {med['success']:.1%}  collisions {med['collision']:.1%}  "
+          f"recipe {med['wall_s']:.0f} s  (goals >= {goals['success']:.0%}, <= {goals['collision']:.0%}, "
+          f"<= {goals['wall_s']:.0f} s; met by {met['success']}/{met['collision']}/{met['wall_s']} of {len(rows)})")
+    write_results("stack-workspace", rows, vars(args), tag=args.tag, median=med, goals=goals, seeds_meeting=met)
+
+
+if __name__ == "__main__":
+    main()
