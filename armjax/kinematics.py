@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from flax import struct
 
-from armjax.scalars import add as _add, axis_angle as _axis_angle, mm as _mm, mul as _mul, mv as _mv
+from armjax.scalars import add as _add, axis_angle as _axis_angle, cos_sin_once, mm as _mm, mul as _mul, mv as _mv
 
 
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
@@ -77,10 +77,17 @@ class Chain:
     def nbody(self) -> int:
         return len(self.body_parent)
 
-    def _poses(self, qpos: jax.Array) -> tuple[list, list]:
-        """Per body: world position (3 scalars) and rotation (3×3 scalars)."""
+    def _poses(self, qpos: jax.Array, shared: bool = True) -> tuple[list, list]:
+        """Per body: world position (3 scalars) and rotation (3×3 scalars).
+
+        `shared`: the joints' sin and cos computed once for all the poses'
+        entries (`cos_sin_once`; reverse-mode autodiff only), else in each.
+        """
         pos: list = [[0.0, 0.0, 0.0]]
         rot: list = [_const(np.eye(3))]
+        joints = [self.body_qadr[b] for b in range(1, self.nbody) if self.body_in_arm[b] and self.body_qadr[b] >= 0]
+        angles = [qpos[j] for j in joints]
+        cos_sin = dict(zip(joints, cos_sin_once(angles) if shared else [(jnp.cos(a), jnp.sin(a)) for a in angles]))
         for b in range(1, self.nbody):
             if not self.body_in_arm[b]:
                 pos.append(pos[0])
@@ -91,7 +98,7 @@ class Chain:
             r = _mm(r, _const(self.body_rot[b]))
             j = self.body_qadr[b]
             if j >= 0:
-                rj = _axis_angle(self.joint_axis[b], qpos[j])
+                rj = _axis_angle(self.joint_axis[b], qpos[j], cos_sin[j])
                 anchor = [float(x) for x in self.joint_pos[b]]
                 if any(anchor):
                     shift = [_add(a, _mul(-1.0, x)) for a, x in zip(anchor, _mv(rj, anchor))]
@@ -111,7 +118,8 @@ class Chain:
         return [_add(p, o) for p, o in zip(pos[body], off)]
 
     def ee_pos(self, qpos: jax.Array) -> jax.Array:
-        pos, rot = self._poses(qpos)
+        """The end-effector site's world position (3,); differentiable in both modes."""
+        pos, rot = self._poses(qpos, shared=False)
         return _stack_vec(self._point(pos, rot, self.site_body, self.site_pos))
 
     def ee_jacobian(self, qpos: jax.Array) -> jax.Array:

@@ -10,7 +10,7 @@ the batch instead of batches of tiny matrix products (`armjax.kinematics`,
 
 from __future__ import annotations
 
-from typing import Union
+from typing import Any, Union
 
 import jax
 import jax.numpy as jnp
@@ -83,11 +83,58 @@ def mm(a: list, b: list) -> list:
     return [[dot(row, col) for col in cols] for row in a]
 
 
-def axis_angle(axis: tuple, angle: Scalar) -> list:
-    """Rotation by `angle` about a constant unit axis (Rodrigues, expanded)."""
+def axis_angle(axis: tuple, angle: Scalar, cos_sin: tuple | None = None) -> list:
+    """Rotation by `angle` about a constant unit axis (Rodrigues, expanded);
+    `cos_sin`: the angle's (cos, sin) when computed already (`cos_sin_once`)."""
     x, y, z = (float(a) for a in axis)
-    c, s = jnp.cos(angle), jnp.sin(angle)
+    c, s = cos_sin if cos_sin is not None else (jnp.cos(angle), jnp.sin(angle))
     t = 1.0 - c
     k = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
     kk = floats(np.array(k) @ np.array(k))
     return [[add(float(i == j), mul(k[i][j], s), mul(kk[i][j], t)) for j in range(3)] for i in range(3)]
+
+
+# XLA:CPU fuses every consumer of an elementwise value with its own copy of
+# its producers (sin and cos count as cheap), so without a boundary each
+# entry of a pose or of the mass matrix recomputed the chain, libm's sin and
+# cos included: every joint's sin and cos appeared 22 times in the compiled
+# physics substep, and the backward pass of `jax.grad` compiled for minutes.
+# `optimization_barrier` is dropped before fusion; a loop is not. The fence
+# below is a while loop that runs zero times (once, adding 0, for a NaN), a
+# trip count XLA cannot know. It has a VJP (the cotangents fenced too) but no
+# JVP: reverse-mode autodiff only.
+
+
+def _loop_fence(xs: tuple) -> tuple:
+    runs = jnp.isnan(xs[0]).astype(jnp.int32)
+
+    def body(state):
+        i, values = state
+        return i + 1, tuple(x + i.astype(x.dtype) for x in values)  # i = 0: unchanged
+
+    return jax.lax.while_loop(lambda state: state[0] < runs, body, (jnp.int32(0), xs))[1]
+
+
+@jax.custom_vjp
+def _fence(xs: tuple) -> tuple:
+    return _loop_fence(xs)
+
+
+_fence.defvjp(lambda xs: (_loop_fence(xs), None), lambda _, ct: (_loop_fence(ct),))
+
+
+def computed_once(tree: Any) -> Any:
+    """`tree` (of scalars) as it is, each traced leaf stored once for all its consumers."""
+    leaves, treedef = jax.tree.flatten(tree)
+    traced = [i for i, x in enumerate(leaves) if not isinstance(x, float)]
+    if traced:
+        for i, x in zip(traced, _fence(tuple(leaves[i] for i in traced))):
+            leaves[i] = x
+    return jax.tree.unflatten(treedef, leaves)
+
+
+def cos_sin_once(angles: Vec) -> list[tuple[Scalar, Scalar]]:
+    """(cos, sin) of each angle, computed once for all their consumers: a
+    pose's entries each use several joints' (measured: the reach env's step
+    with its self-collision check, 1024 envs, 2.4x faster)."""
+    return computed_once([(jnp.cos(a), jnp.sin(a)) for a in angles])

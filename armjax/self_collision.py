@@ -180,10 +180,12 @@ def pair_clearance(caps: kinematics.Capsules, pairs: ACM | Sequence[tuple[int, i
 
     `caps` may carry leading batch axes (a, b: (..., n, 3), radius (n,) or (..., n)).
     """
-    i, j = _pair_index(pairs)
     a, b, r = caps.a, caps.b, caps.radius
-    d = geometry.segment_segment_distance(a[..., i, :], b[..., i, :], a[..., j, :], b[..., j, :])
-    return d - r[..., i] - r[..., j]
+    # one distance per pair from static slices: indexing with the pair arrays
+    # would gather, and XLA:CPU then ran the whole step's self-check 10-15x slower
+    gaps = [geometry.segment_segment_distance(a[..., i, :], b[..., i, :], a[..., j, :], b[..., j, :])
+            - r[..., i] - r[..., j] for i, j in zip(*(idx.tolist() for idx in _pair_index(pairs)))]
+    return jnp.stack(gaps, axis=-1) if gaps else jnp.zeros(a.shape[:-2] + (0,), a.dtype)
 
 
 def self_clearance(chain: kinematics.Chain, pairs: ACM | Sequence[tuple[int, int]],

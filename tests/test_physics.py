@@ -95,7 +95,9 @@ def test_nested_vmap_reaches_the_host_as_one_batch():
     flat = jax.jit(jax.vmap(env.step))(
         jax.tree.map(lambda x: x.reshape((seeds * n,) + x.shape[2:]), states), jnp.full((seeds * n, 6), 0.5)
     )
-    np.testing.assert_array_equal(out.obs.reshape(seeds * n, -1), flat.obs)
+    # the same numbers up to float rounding: XLA may evaluate sin and cos
+    # differently for a (2, 3) batch than for a (6,) one
+    np.testing.assert_allclose(out.obs.reshape(seeds * n, -1), flat.obs, rtol=1e-6, atol=1e-7)
 
 
 def test_host_call_matches_pure_callback(monkeypatch):

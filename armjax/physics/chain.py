@@ -18,7 +18,8 @@ none of MJX's general machinery (contacts, sparse trees, solver loops):
   into the matrix (an actuator whose force is clamped contributes none, as in
   MuJoCo), Coriolis derivatives do not; semi-implicit Euler;
 - float32 (the default) or float64, and reverse-mode autodiff (`jax.grad`)
-  through a step; forward mode (`jax.jvp`) is not defined (see `_fence`).
+  through a step; forward mode (`jax.jvp`) is not defined
+  (see `armjax.scalars.computed_once`).
 
 Everything else MuJoCo can do (contacts, constraints, tendons, other
 integrators, ...) is refused with `ChainUnsupported`; `supports(model)`
@@ -60,6 +61,8 @@ from armjax.scalars import (
     mv as _mv,
     mm as _mm,
     axis_angle as _axis_angle,
+    computed_once as _computed_once,
+    cos_sin_once as _cos_sin_once,
 )
 
 _DSBL = mujoco.mjtDisableBit
@@ -338,18 +341,21 @@ def _kinematics(c: _Chain, q: Vec) -> tuple[dict, list]:
     """Per moving body its (pos, rot) in the base frame; per dof its motion vector."""
     poses = {}
     cdof = [None] * c.nv
+    angles = [_sub(q[i], c.qpos0[i]) for i in range(c.nv)]
+    hinges = [i for i in range(c.nv) if not c.dof_slide[i]]
+    cos_sin = dict(zip(hinges, _cos_sin_once([angles[i] for i in hinges])))
     for body, parent, pos, rot, dof, _ in c.bodies:
         p, r = poses.get(parent, c.root_pose)
         p = _vadd(p, _mv(r, list(pos)))
         r = _mm(r, rot)
         if dof >= 0:
-            angle = _sub(q[dof], c.qpos0[dof])
+            angle = angles[dof]
             axis = _mv(r, list(c.dof_axis[dof]))
             if c.dof_slide[dof]:
                 p = _vadd(p, _scale(axis, angle))
                 cdof[dof] = [0.0] * 3 + axis
             else:
-                r = _mm(r, _axis_angle(c.dof_axis[dof], angle))
+                r = _mm(r, _axis_angle(c.dof_axis[dof], angle, cos_sin[dof]))
                 cdof[dof] = axis + _cross(p, axis)
         poses[body] = (p, r)
     return poses, cdof
@@ -491,46 +497,6 @@ def _motion_and_inertia(c: _Chain, q: Vec, f: dict) -> tuple[list, list[_Inertia
     """Per dof its motion vector and the inertia of the bodies it moves last."""
     poses, cdof = _computed_once(_kinematics(c, q))
     return cdof, _computed_once(_level_inertias(c, poses, f))
-
-
-# XLA:CPU fuses every consumer of an elementwise value with its own copy of
-# its producers (sin and cos count as cheap), so without a boundary the
-# entries of the mass matrix each recomputed the chain: every joint's sin and
-# cos appeared 22 times in the compiled substep, and the backward pass of
-# `jax.grad` compiled for minutes. `optimization_barrier` is dropped before
-# fusion; a loop is not. The fence below is a while loop that runs zero times
-# (once, adding 0, for a NaN), a trip count XLA cannot know: 7 copies left,
-# the step 1.5-2x faster at 1024-4096 arms, a gradient through one control
-# step compiled in ~30 s instead of ~3 min (2 busy CPU cores). It has a VJP
-# (the cotangents fenced too) but no JVP: reverse-mode autodiff only.
-
-
-def _loop_fence(xs: tuple) -> tuple:
-    runs = jnp.isnan(xs[0]).astype(jnp.int32)
-
-    def body(state):
-        i, values = state
-        return i + 1, tuple(x + i.astype(x.dtype) for x in values)  # i = 0: unchanged
-
-    return jax.lax.while_loop(lambda state: state[0] < runs, body, (jnp.int32(0), xs))[1]
-
-
-@jax.custom_vjp
-def _fence(xs: tuple) -> tuple:
-    return _loop_fence(xs)
-
-
-_fence.defvjp(lambda xs: (_loop_fence(xs), None), lambda _, ct: (_loop_fence(ct),))
-
-
-def _computed_once(tree: Any) -> Any:
-    """`tree` as it is, each traced leaf stored once for all its consumers."""
-    leaves, treedef = jax.tree.flatten(tree)
-    traced = [i for i, x in enumerate(leaves) if not isinstance(x, float)]
-    if traced:
-        for i, x in zip(traced, _fence(tuple(leaves[i] for i in traced))):
-            leaves[i] = x
-    return jax.tree.unflatten(treedef, leaves)
 
 
 def _scalars(x: np.ndarray | jax.Array) -> list:
