@@ -82,7 +82,9 @@ def test_defaults_live_in_the_dataclasses():
     cfg = compose([])
     assert ppo_config(cfg) == PPOConfig()
     env = {k: v for k, v in cfg["env"].items() if k != "physics"}
-    assert envs.make_config(env.pop("name"), **env) == ReachConfig()
+    preset = yaml.safe_load((CONFIG_DIR / "env" / "arm_reach.yaml").read_text())
+    # every setting is the dataclass's default but those the preset names
+    assert envs.make_config(env.pop("name"), **env) == dataclasses.replace(ReachConfig(), **preset)
 
 
 def _check_keys(doc: dict, schema: type, where: str) -> list[str]:

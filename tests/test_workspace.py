@@ -39,7 +39,7 @@ def test_a_self_colliding_pose_ends_the_episode_as_a_collision(reach_env):
 
 
 def test_self_collision_can_be_switched_off():
-    env = envs.make("arm_reach", physics="mujoco", self_collision=False)
+    env = envs.make("arm_reach", physics="mujoco", self_collision=False, self_guard=None)
     assert env.scene.self_pairs == ()
     assert not np.isfinite(float(env.scene.self_clearance(env.chain.capsules(env.scene.home))))
 
@@ -74,7 +74,7 @@ def test_self_clearance_observation_is_each_checked_pair_scaled():
     want = np.clip(np.asarray(env.scene.self_pair_clearance(caps)), 0, 0.2) / 0.2
     np.testing.assert_allclose(np.asarray(s.obs[pairs]), want, atol=1e-6)
     with pytest.raises(ValueError, match="self_clearance_obs=true needs env.self_collision=true"):
-        envs.make("arm_reach", self_clearance_obs=True, self_collision=False)
+        envs.make("arm_reach", self_clearance_obs=True, self_collision=False, self_guard=None)
 
 
 def test_settle_needs_the_end_effector_to_stay_slow_within_the_radius():
