@@ -99,10 +99,13 @@ def axis_angle(axis: tuple, angle: Scalar, cos_sin: tuple | None = None) -> list
 # entry of a pose or of the mass matrix recomputed the chain, libm's sin and
 # cos included: every joint's sin and cos appeared 22 times in the compiled
 # physics substep, and the backward pass of `jax.grad` compiled for minutes.
-# `optimization_barrier` is dropped before fusion; a loop is not. The fence
-# below is a while loop that runs zero times (once, adding 0, for a NaN), a
-# trip count XLA cannot know. It has a VJP (the cotangents fenced too) but no
-# JVP: reverse-mode autodiff only.
+# `optimization_barrier` is dropped before fusion there; a loop is not. The
+# CPU's fence is a while loop that runs zero times (once, adding 0, for a
+# NaN), a trip count XLA cannot know. On a GPU such a loop costs a sync with
+# the host each time: there the fence is `optimization_barrier` (the arm_reach
+# env step at 65,536 envs on one H200: 128 M env steps/s against 48 M with
+# the loop). The fence has a VJP (the cotangents fenced too) but no JVP:
+# reverse-mode autodiff only.
 
 
 def _loop_fence(xs: tuple) -> tuple:
@@ -115,12 +118,16 @@ def _loop_fence(xs: tuple) -> tuple:
     return jax.lax.while_loop(lambda state: state[0] < runs, body, (jnp.int32(0), xs))[1]
 
 
+def _platform_fence(xs: tuple) -> tuple:
+    return jax.lax.platform_dependent(xs, cpu=_loop_fence, default=jax.lax.optimization_barrier)
+
+
 @jax.custom_vjp
 def _fence(xs: tuple) -> tuple:
-    return _loop_fence(xs)
+    return _platform_fence(xs)
 
 
-_fence.defvjp(lambda xs: (_loop_fence(xs), None), lambda _, ct: (_loop_fence(ct),))
+_fence.defvjp(lambda xs: (_platform_fence(xs), None), lambda _, ct: (_platform_fence(ct),))
 
 
 def computed_once(tree: Any) -> Any:

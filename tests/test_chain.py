@@ -201,6 +201,18 @@ def test_grad_through_a_rollout_matches_finite_differences():
     assert np.abs(np.asarray(grad)).max() > 1e-3  # the controls do move the arm
 
 
+@pytest.mark.parametrize("platform, loops, barriers", [("cpu", True, False), ("cuda", False, True)])
+def test_the_fence_is_a_loop_on_cpu_and_a_barrier_on_gpu(model, platform, loops, barriers):
+    """Lowered for each platform, no device needed: a while loop keeps XLA:CPU
+    from recomputing the fenced values; on a GPU the loop would sync with the
+    host at every fence, so there it is a barrier."""
+    step = jax.jit(jax.vmap(ChainPhysics(model, 2).step))
+    q = jnp.zeros((4, model.nq))
+    text = step.trace(q, q, jnp.zeros((4, model.nu))).lower(lowering_platforms=(platform,)).as_text()
+    assert (text.count("stablehlo.while") > 1) == loops  # one is the substep scan
+    assert ("stablehlo.optimization_barrier" in text) == barriers
+
+
 def test_the_scene_is_supported_once_prepared(model):
     assert supports(model) is None
     ph = physics.make("chain", load_model(ReachConfig.scene), ReachConfig.ctrl_dt)
