@@ -100,22 +100,48 @@ def axis_angle(axis: tuple, angle: Scalar, cos_sin: tuple | None = None) -> list
 # cos included: every joint's sin and cos appeared 22 times in the compiled
 # physics substep, and the backward pass of `jax.grad` compiled for minutes.
 # `optimization_barrier` is dropped before fusion there; a loop is not. The
-# CPU's fence is a while loop that runs zero times (once, adding 0, for a
-# NaN), a trip count XLA cannot know. On a GPU such a loop costs a sync with
-# the host each time: there the fence is `optimization_barrier` (the arm_reach
-# env step at 65,536 envs on one H200: 128 M env steps/s against 48 M with
-# the loop). The fence has a VJP (the cotangents fenced too) but no JVP:
-# reverse-mode autodiff only.
+# CPU's fence is a while loop whose trip count XLA cannot know: 0, or 2 where
+# the first value holds a NaN, and whose body swaps the values in pairs, so
+# that they come out unchanged either way and the body costs no kernels.
+# Under `vmap` the count stays one scalar for the batch (`custom_vmap`):
+# batched, it would put a select per value in the body. On a GPU such a loop
+# costs a sync with the host each time: there the fence is
+# `optimization_barrier` (the arm_reach env step at 65,536 envs on one H200:
+# 128 M env steps/s against 48 M with the loop). The fence has a VJP (the
+# cotangents fenced too) but no JVP: reverse-mode autodiff only.
 
 
+def _partners(values: tuple) -> tuple[tuple, list[int]]:
+    """(the values, padded, each index's swap partner, of the same shape and
+    dtype): a group of odd size pairs its last value with a copy of its first."""
+    groups: dict = {}
+    for k, v in enumerate(values):
+        groups.setdefault((jnp.shape(v), jnp.result_type(v)), []).append(k)
+    carried, partner = list(values), {}
+    for ks in groups.values():
+        if len(ks) % 2:
+            carried.append(values[ks[0]])
+            ks = ks + [len(carried) - 1]
+        for a, b in zip(ks[::2], ks[1::2]):
+            partner[a], partner[b] = b, a
+    return tuple(carried), [partner[k] for k in range(len(carried))]
+
+
+@jax.custom_batching.custom_vmap
 def _loop_fence(xs: tuple) -> tuple:
-    runs = jnp.isnan(xs[0]).astype(jnp.int32)
+    carried, partner = _partners(tuple(xs))
+    runs = 2 * jnp.isnan(xs[0]).any().astype(jnp.int32)  # two swaps undo each other
 
     def body(state):
         i, values = state
-        return i + 1, tuple(x + i.astype(x.dtype) for x in values)  # i = 0: unchanged
+        return i + 1, tuple(values[p] for p in partner)
 
-    return jax.lax.while_loop(lambda state: state[0] < runs, body, (jnp.int32(0), xs))[1]
+    return jax.lax.while_loop(lambda state: state[0] < runs, body, (jnp.int32(0), carried))[1][:len(xs)]
+
+
+@_loop_fence.def_vmap
+def _loop_fence_batched(axis_size: int, in_batched: list, xs: tuple) -> tuple:
+    return _loop_fence(xs), in_batched[0]
 
 
 def _platform_fence(xs: tuple) -> tuple:
@@ -133,10 +159,11 @@ _fence.defvjp(lambda xs: (_platform_fence(xs), None), lambda _, ct: (_platform_f
 def computed_once(tree: Any) -> Any:
     """`tree` (of scalars) as it is, each traced leaf stored once for all its consumers."""
     leaves, treedef = jax.tree.flatten(tree)
-    traced = [i for i, x in enumerate(leaves) if not isinstance(x, float)]
-    if traced:
-        for i, x in zip(traced, _fence(tuple(leaves[i] for i in traced))):
-            leaves[i] = x
+    # a value the tree holds twice (a symmetric matrix's mirrored entries) is fenced once
+    unique = {id(x): x for x in leaves if not isinstance(x, float)}
+    if unique:
+        fenced = dict(zip(unique, _fence(tuple(unique.values()))))
+        leaves = [x if isinstance(x, float) else fenced[id(x)] for x in leaves]
     return jax.tree.unflatten(treedef, leaves)
 
 

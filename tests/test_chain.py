@@ -213,6 +213,26 @@ def test_the_fence_is_a_loop_on_cpu_and_a_barrier_on_gpu(model, platform, loops,
     assert ("stablehlo.optimization_barrier" in text) == barriers
 
 
+def test_the_fence_returns_its_values_unchanged_nan_or_not():
+    """Its loop runs 0 times, or twice (two swaps) where the first value is
+    NaN; groups of odd size and of other shapes or dtypes included, batched
+    and not, the count one scalar for the whole batch."""
+    from armjax.scalars import _loop_fence
+
+    def values(x):
+        return (x, 2 * x, 3 * x, jnp.stack([x, -x]), (x > 0).astype(jnp.int32))
+
+    for first in (1.5, np.nan):
+        x = jnp.asarray([first, -2.0, 0.25])
+        want = jax.vmap(values)(x)
+        for got in (jax.jit(jax.vmap(_loop_fence))(want), jax.jit(jax.vmap(jax.vmap(_loop_fence)))(
+                jax.tree.map(lambda v: v[None], want))):
+            for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+                np.testing.assert_array_equal(np.asarray(g).reshape(w.shape), np.asarray(w))
+        text = jax.jit(jax.vmap(_loop_fence)).lower(want).as_text()
+        assert "stablehlo.select" not in text  # no per-value select: the count is not batched
+
+
 def test_the_scene_is_supported_once_prepared(model):
     assert supports(model) is None
     ph = physics.make("chain", load_model(ReachConfig.scene), ReachConfig.ctrl_dt)

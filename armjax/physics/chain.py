@@ -37,7 +37,7 @@ MjModel at construction.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -312,6 +312,16 @@ def _cross_force(v: Vec, f: Vec) -> Vec:
     return _vadd(_cross(w, f[:3]), _cross(lin, f[3:])) + _cross(w, f[3:])
 
 
+def _symmetric(entry: Callable[[int, int], Scalar]) -> list:
+    """The symmetric 3×3 of `entry(i, j)` for i <= j, each mirrored entry the
+    same scalar: computed, and fenced (`computed_once`), once."""
+    m = [[0.0] * 3 for _ in range(3)]
+    for i in range(3):
+        for j in range(i, 3):
+            m[i][j] = m[j][i] = entry(i, j)
+    return m
+
+
 class _Inertia(NamedTuple):
     """A spatial inertia about the base: rotational (3×3), first moment m·c, mass."""
 
@@ -320,7 +330,7 @@ class _Inertia(NamedTuple):
     mass: Scalar
 
     def plus(self, other: _Inertia) -> _Inertia:
-        rot = [_vadd(a, b) for a, b in zip(self.rot, other.rot)]
+        rot = _symmetric(lambda i, j: _add(self.rot[i][j], other.rot[i][j]))
         return _Inertia(rot, _vadd(self.moment, other.moment), _add(self.mass, other.mass))
 
     def times(self, v: Vec) -> Vec:
@@ -366,12 +376,14 @@ def _body_inertia(c: _Chain, body: int, pose: tuple, mass: Scalar, diag: Vec) ->
     p, r = pose
     com = _vadd(p, _mv(r, list(c.ipos[body])))
     axes = _mm(r, c.irot[body])
-    rot = [[_add(*(_mul(_mul(axes[i][k], axes[j][k]), diag[k]) for k in range(3))) for j in range(3)]
-           for i in range(3)]
     mc = _scale(com, mass)
     cc = _dot(com, mc)
-    shift = [[_sub(cc if i == j else 0.0, _mul(mc[i], com[j])) for j in range(3)] for i in range(3)]
-    return _Inertia([_vadd(a, b) for a, b in zip(rot, shift)], mc, mass)
+
+    def entry(i: int, j: int) -> Scalar:
+        rot = _add(*(_mul(_mul(axes[i][k], axes[j][k]), diag[k]) for k in range(3)))
+        return _add(rot, _sub(cc if i == j else 0.0, _mul(mc[i], com[j])))
+
+    return _Inertia(_symmetric(entry), mc, mass)
 
 
 def _level_inertias(c: _Chain, poses: dict, f: dict) -> list[_Inertia]:
