@@ -105,10 +105,10 @@ def axis_angle(axis: tuple, angle: Scalar, cos_sin: tuple | None = None) -> list
 # that they come out unchanged either way and the body costs no kernels.
 # Under `vmap` the count stays one scalar for the batch (`custom_vmap`):
 # batched, it would put a select per value in the body. On a GPU such a loop
-# costs a sync with the host each time: there the fence is
-# `optimization_barrier` (the arm_reach env step at 65,536 envs on one H200:
-# 128 M env steps/s against 48 M with the loop). The fence has a VJP (the
-# cotangents fenced too) but no JVP: reverse-mode autodiff only.
+# costs a sync with the host each time, and the env step ran at a third of
+# its speed: there the fence is `optimization_barrier` (measured in
+# benchmarks/results/choices.md). The fence has a VJP (the cotangents fenced
+# too) but no JVP: reverse-mode autodiff only.
 
 
 def _partners(values: tuple) -> tuple[tuple, list[int]]:

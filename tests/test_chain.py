@@ -17,6 +17,7 @@ from armjax.envs import robust
 from armjax.envs.reach.config import ReachConfig
 from armjax.mjcf import load_model
 from armjax.physics.chain import ChainPhysics, ChainUnsupported, supports
+from armjax.scalars import _loop_fence
 
 STEPS = 100  # control steps per trajectory
 ARMS = 8
@@ -217,8 +218,6 @@ def test_the_fence_returns_its_values_unchanged_nan_or_not():
     """Its loop runs 0 times, or twice (two swaps) where the first value is
     NaN; groups of odd size and of other shapes or dtypes included, batched
     and not, the count one scalar for the whole batch."""
-    from armjax.scalars import _loop_fence
-
     def values(x):
         return (x, 2 * x, 3 * x, jnp.stack([x, -x]), (x > 0).astype(jnp.int32))
 
