@@ -88,11 +88,12 @@ def test_nested_vmap_reaches_the_host_as_one_batch():
     seeds, n = 2, 3
     keys = jax.random.split(jax.random.PRNGKey(0), seeds * n).reshape(seeds, n, 2)
     states = jax.vmap(jax.vmap(env.reset))(keys)
-    step = jax.jit(jax.vmap(jax.vmap(env.step)))
+    # step_episode: the physics without the auto-reset, a smaller program to compile
+    step = jax.jit(jax.vmap(jax.vmap(env.step_episode)))
     out = step(states, jnp.full((seeds, n, 6), 0.5))
     assert out.obs.shape == (seeds, n, env.observation_size)
     assert seeds * n in env.physics._batches  # one MuJoCo batch for both axes
-    flat = jax.jit(jax.vmap(env.step))(
+    flat = jax.jit(jax.vmap(env.step_episode))(
         jax.tree.map(lambda x: x.reshape((seeds * n,) + x.shape[2:]), states), jnp.full((seeds * n, 6), 0.5)
     )
     # the same numbers up to float rounding: XLA may evaluate sin and cos
