@@ -7,6 +7,9 @@ import json
 import os
 import platform
 import re
+import subprocess
+import sys
+import time
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable
@@ -58,6 +61,19 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             pass
     return out
+
+
+def run_timed(cmd: list[str], timeout: float, cwd: Path) -> tuple[float, str]:
+    """(wall-clock seconds, stdout) of `cmd`, printed first; a failure shows
+    the command's last output and stops the benchmark."""
+    print("$", " ".join(cmd), flush=True)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        sys.stderr.write(proc.stdout[-4000:] + proc.stderr[-4000:])
+        raise SystemExit(f"{' '.join(cmd[1:4])} exited with {proc.returncode}")
+    return wall, proc.stdout
 
 
 def write_results(name: str, rows: list[dict], config: dict, tag: str | None = None, **extra: Any) -> Path:

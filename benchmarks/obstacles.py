@@ -30,12 +30,11 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import jax
 
-from benchmarks.common import print_table, write_results
+from benchmarks.common import print_table, run_timed, write_results
 
 ROOT = Path(__file__).resolve().parent.parent
 GOALS = {"success": 0.98, "collision": 0.01, "wall_s": {"cpu": 900.0, "gpu": 120.0}}
@@ -54,13 +53,7 @@ def run_seed(env: str, seed: int, runs_dir: Path, overrides: list[str], timeout:
     name = f"{env}-seed{seed}"
     cmd = [sys.executable, "train.py", f"env={env}", f"seed={seed}", f"runs_dir={runs_dir}",
            f"run_name={name}", "progress=false", f"compile_cache={cache or 'null'}", *overrides]
-    print("$", " ".join(cmd), flush=True)
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        sys.stderr.write(proc.stdout[-4000:] + proc.stderr[-4000:])
-        raise SystemExit(f"seed {seed}: train.py exited with {proc.returncode}")
+    wall, _ = run_timed(cmd, timeout, ROOT)
     run_dir = runs_dir / name
     summary = json.loads((run_dir / "summary.json").read_text())
     # a process of its own too: this one keeps off the accelerator, whose

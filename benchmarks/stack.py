@@ -23,44 +23,31 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
 
-from benchmarks.common import print_table, write_results  # noqa: E402
+from benchmarks.common import print_table, run_timed, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 TASK, TRACK = "arm_reach_obstacles_workspace", "arm_track_workspace"
 GOALS = {"success": 0.95, "collision": 0.01, "wall_s": {"cpu": 3600.0, "gpu": 600.0}}
 
 
-def _timed(cmd: list[str], timeout: float) -> tuple[float, str]:
-    print("$", " ".join(cmd), flush=True)
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        sys.stderr.write(proc.stdout[-4000:] + proc.stderr[-4000:])
-        raise SystemExit(f"{cmd[1:4]} exited with {proc.returncode}")
-    return wall, proc.stdout
-
-
 def run_seed(seed: int, bank: Path, bank_s: float, runs_dir: Path, args: argparse.Namespace) -> dict:
     name = f"{TRACK}-seed{seed}"
-    train_s, _ = _timed([sys.executable, "train.py", f"env={TRACK}", f"env.track_bank={bank}", f"seed={seed}",
-                         f"runs_dir={runs_dir}", f"run_name={name}", "progress=false", "compile_cache=null",
-                         *args.overrides], args.timeout)
+    train_s, _ = run_timed([sys.executable, "train.py", f"env={TRACK}", f"env.track_bank={bank}", f"seed={seed}",
+                            f"runs_dir={runs_dir}", f"run_name={name}", "progress=false", "compile_cache=null",
+                            *args.overrides], args.timeout, ROOT)
     summary = json.loads((runs_dir / name / "summary.json").read_text())
     out = runs_dir / f"{name}-run.json"
-    run_s, _ = _timed([sys.executable, "-m", "armjax.planning", "run", str(runs_dir / name), "--task", TASK,
-                       "--acceleration", "4", "--workers", str(args.workers), "--episodes", str(args.episodes),
-                       "--json", str(out)], args.timeout)
+    run_s, _ = run_timed([sys.executable, "-m", "armjax.planning", "run", str(runs_dir / name), "--task", TASK,
+                          "--acceleration", "4", "--workers", str(args.workers), "--episodes", str(args.episodes),
+                          "--json", str(out)], args.timeout, ROOT)
     stack = json.loads(out.read_text())
     tracking = stack["tracking"]
     return {
@@ -89,8 +76,8 @@ def main() -> None:
         runs_dir = (args.runs_dir or Path(tmp)).resolve()
         runs_dir.mkdir(parents=True, exist_ok=True)
         bank = runs_dir / f"{TRACK}.npz"
-        bank_s, _ = _timed([sys.executable, "-m", "armjax.planning", "bank", "--env", TASK, "-o", str(bank),
-                            "--scenes", str(args.scenes), "--workers", str(args.workers)], args.timeout)
+        bank_s, _ = run_timed([sys.executable, "-m", "armjax.planning", "bank", "--env", TASK, "-o", str(bank),
+                               "--scenes", str(args.scenes), "--workers", str(args.workers)], args.timeout, ROOT)
         rows = []
         for seed in args.seeds:
             rows.append(run_seed(seed, bank, bank_s, runs_dir, args))
