@@ -7,6 +7,7 @@ import json
 import os
 import platform
 import re
+import statistics
 import subprocess
 import sys
 import time
@@ -74,6 +75,18 @@ def run_timed(cmd: list[str], timeout: float, cwd: Path) -> tuple[float, str]:
         sys.stderr.write(proc.stdout[-4000:] + proc.stderr[-4000:])
         raise SystemExit(f"{' '.join(cmd[1:4])} exited with {proc.returncode}")
     return wall, proc.stdout
+
+
+def seed_summary(rows: list[dict], goals: dict, what: str) -> tuple[dict, dict]:
+    """(medians, seeds meeting each goal) of per-seed rows with success,
+    collision and wall_s, printed as one line; `what`: what wall_s times."""
+    med = {k: statistics.median(r[k] for r in rows) for k in ("success", "collision", "wall_s")}
+    met = {k: sum(r[k] >= goals[k] if k == "success" else r[k] <= goals[k] for r in rows)
+           for k in ("success", "collision", "wall_s")}
+    print(f"median over {len(rows)} seed(s): success {med['success']:.1%}  collisions {med['collision']:.1%}  "
+          f"{what} {med['wall_s']:.0f} s  (goals >= {goals['success']:.0%}, <= {goals['collision']:.0%}, "
+          f"<= {goals['wall_s']:.0f} s; met by {met['success']}/{met['collision']}/{met['wall_s']} of {len(rows)})")
+    return med, met
 
 
 def write_results(name: str, rows: list[dict], config: dict, tag: str | None = None, **extra: Any) -> Path:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -34,7 +33,7 @@ from pathlib import Path
 
 import jax
 
-from benchmarks.common import print_table, run_timed, write_results
+from benchmarks.common import print_table, run_timed, seed_summary, write_results
 
 ROOT = Path(__file__).resolve().parent.parent
 GOALS = {"success": 0.98, "collision": 0.01, "wall_s": {"cpu": 900.0, "gpu": 120.0}}
@@ -96,17 +95,9 @@ def main() -> None:
             rows.append(run_seed(args.env, seed, runs_dir, args.overrides, args.timeout, cache))
             print_table(rows[-1:], header=len(rows) == 1)
     kind = "cpu" if jax.default_backend() == "cpu" else "gpu"  # only now: see run_seed
-    med = {k: statistics.median(r[k] for r in rows) for k in ("success", "collision", "wall_s")}
     goal_wall = WALL_GOALS.get(args.env, GOALS["wall_s"])[kind]
     goals = {**GOALS, "success": SUCCESS_GOALS.get(args.env, GOALS["success"]), "wall_s": goal_wall}
-    met = {
-        "success": sum(r["success"] >= goals["success"] for r in rows),
-        "collision": sum(r["collision"] <= GOALS["collision"] for r in rows),
-        "wall_s": sum(r["wall_s"] <= goal_wall for r in rows),
-    }
-    print(f"median over {len(rows)} seed(s): success {med['success']:.1%}  collisions {med['collision']:.1%}  "
-          f"whole command {med['wall_s']:.0f} s  (goals >= {goals['success']:.0%}, <= {GOALS['collision']:.0%}, "
-          f"<= {goal_wall:.0f} s; met by {met['success']}/{met['collision']}/{met['wall_s']} of {len(rows)})")
+    med, met = seed_summary(rows, goals, "whole command")
     name = "obstacles" if args.env == "arm_reach_obstacles" else args.env
     write_results(name, rows, vars(args), tag=args.tag, median=med, goals=goals, seeds_meeting=met)
 

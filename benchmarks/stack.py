@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
 import tempfile
 from pathlib import Path
@@ -31,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax  # noqa: E402
 
-from benchmarks.common import print_table, run_timed, write_results  # noqa: E402
+from benchmarks.common import print_table, run_timed, seed_summary, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 TASK, TRACK = "arm_reach_obstacles_workspace", "arm_track_workspace"
@@ -83,12 +82,8 @@ def main() -> None:
             rows.append(run_seed(seed, bank, bank_s, runs_dir, args))
             print_table(rows[-1:], header=len(rows) == 1)
     kind = "cpu" if jax.default_backend() == "cpu" else "gpu"  # only now: the commands need the accelerator
-    med = {k: statistics.median(r[k] for r in rows) for k in ("success", "collision", "wall_s")}
     goals = {**GOALS, "wall_s": GOALS["wall_s"][kind]}
-    met = {k: sum(r[k] >= goals[k] if k == "success" else r[k] <= goals[k] for r in rows) for k in goals}
-    print(f"median over {len(rows)} seed(s): success {med['success']:.1%}  collisions {med['collision']:.1%}  "
-          f"recipe {med['wall_s']:.0f} s  (goals >= {goals['success']:.0%}, <= {goals['collision']:.0%}, "
-          f"<= {goals['wall_s']:.0f} s; met by {met['success']}/{met['collision']}/{met['wall_s']} of {len(rows)})")
+    med, met = seed_summary(rows, goals, "recipe")
     write_results("stack-workspace", rows, vars(args), tag=args.tag, median=med, goals=goals, seeds_meeting=met)
 
 
