@@ -222,6 +222,10 @@ SIMPLE_SECTIONS = (
      "Success in the set's own mode, the touch outcome, collisions by kind (`benchmarks/generalisation.py`).",
      ["policy", "heldout", "success", "reach", "collision", "table", "self", "obstacle", "final_distance_m",
       "reach_step_p50", "reach_speed_p50"]),
+    ("compile_time", "Compile time of a training start (CPU)",
+     "Each program of a `train.py` start, and the env step with its parts switched off one by one, "
+     "compiled alone and cold (`benchmarks/compile_time.py`): a part's share is the difference of two rows.",
+     ["table", "part", "trace_lower_s", "compile_s"]),
     ("safety", "Safety filter (held-out scenes)",
      "One obstacle policy with the deployment filter off and at several clearances "
      "(`python -m armjax deploy safety`).",
