@@ -218,11 +218,16 @@ SIMPLE_SECTIONS = (
      "tracking policy; pushed rows move the arm mid-path (`benchmarks/hierarchy.py`).",
      ["set", "method", "episodes", "success", "collision", "table", "self", "obstacle", "path_joint_rad",
       "path_cartesian_m", "time_to_target_s", "plan_ms_p50", "plan_ms_p95"]),
+    ("stack", "The planner-guided stack, whole recipe (across the workspace)",
+     "Plan the bank, train the tracking policy on it, play the 1000 held-out obstacle scenes, timed "
+     "whole (`benchmarks/stack.py`).",
+     ["seed", "success", "collision", "table", "self", "obstacle", "planned", "plan_ms_p50", "bank_s",
+      "train_s", "run_s", "wall_s"]),
     ("generalisation", "Generalisation (every policy on every held-out set it can play)",
      "Success in the set's own mode, the touch outcome, collisions by kind (`benchmarks/generalisation.py`).",
      ["policy", "heldout", "success", "reach", "collision", "table", "self", "obstacle", "final_distance_m",
       "reach_step_p50", "reach_speed_p50"]),
-    ("compile_time", "Compile time of a training start (CPU)",
+    ("compile_time", "Compile time of a training start",
      "Each program of a `train.py` start, and the env step with its parts switched off one by one, "
      "compiled alone and cold (`benchmarks/compile_time.py`): a part's share is the difference of two rows.",
      ["table", "part", "trace_lower_s", "compile_s"]),
