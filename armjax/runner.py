@@ -89,7 +89,7 @@ class Training:
     times: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
-def _schedule(cfg: dict) -> tuple[int, int, int]:
+def schedule(cfg: dict) -> tuple[int, int, int]:
     """(iterations per compiled call, iterations in all, checkpoint interval)."""
     pc = ppo_config(cfg)
     chunk = max(1, min(int(cfg["chunk_iterations"]), pc.num_iterations))
@@ -110,7 +110,7 @@ def prepare(cfg: Any) -> Training:
     primary = jax.process_index() == 0
     if cfg.get("resume"):
         s = Training(cfg, Path(cfg["resume"]), True, primary, t_start)
-        s.chunk, s.total_iters, s.ckpt_every = _schedule(cfg)
+        s.chunk, s.total_iters, s.ckpt_every = schedule(cfg)
         done = checkpoint.steps(s.run_dir / "checkpoints")
         at = done[-1] if done else 0
         if at >= s.total_iters:
@@ -131,7 +131,7 @@ def prepare(cfg: Any) -> Training:
     if (run_dir / "checkpoints").exists():
         raise FileExistsError(f"{run_dir} already holds a run; use resume={run_dir} or another run_name")
     s = Training({**cfg, "run_name": name}, run_dir, False, primary, t_start)
-    s.chunk, s.total_iters, s.ckpt_every = _schedule(cfg)
+    s.chunk, s.total_iters, s.ckpt_every = schedule(cfg)
     return s
 
 

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 from armjax.config import build, compose
 from armjax.envs.base import vector_step
 from armjax.evaluate import evaluation
-from armjax.runner import _schedule
+from armjax.runner import schedule
 from benchmarks.common import print_table, write_results
 
 ENVS = 1024
@@ -62,7 +62,7 @@ def program_rows(overrides: list[str], repeats: int) -> list[dict]:
     shapes = jax.jit(trainer.init).trace(key).out_info
     policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
     episodes = int(cfg["eval_episodes"]) or 1000
-    chunk = _schedule(cfg)[0]
+    chunk = schedule(cfg)[0]
     programs = {
         "init": lambda: jax.jit(trainer.init).lower(key),
         "evaluate": lambda: jax.jit(evaluation(env, trainer, episodes)).lower(*policy, key),
