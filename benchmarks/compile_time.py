@@ -33,10 +33,10 @@ import jax
 import jax.numpy as jnp
 
 from armjax.config import build, compose
-from armjax.envs.base import vector_step
 from armjax.evaluate import evaluation
 from armjax.runner import schedule
 from benchmarks.common import print_table, write_results
+from benchmarks.env_throughput import rollout_fn
 
 ENVS = 1024
 
@@ -82,12 +82,9 @@ def step_rows(overrides: list[str], repeats: int) -> list[dict]:
         env, _, _ = build(compose(overrides + extra))
         state = env.reset_batch(jax.random.split(jax.random.PRNGKey(0), ENVS))
         actions = jnp.zeros((4, ENVS, env.action_size))
-
-        def rollout(s, a, env=env):
-            return jax.lax.scan(lambda s, x: (vector_step(env, s, x, ENVS // 16), None), s, a)[0]
-
-        rows.append({"table": "env step", "part": name, **timed(lambda: jax.jit(rollout).lower(state, actions),
-                                                                 repeats)})
+        rollout = jax.jit(rollout_fn(env, ENVS))
+        rows.append({"table": "env step", "part": name, **timed(lambda: rollout.lower(state, actions), repeats)})
+    # the physics is the same in every variant: the last one's
     p = state.physics
     step = jax.vmap(lambda q, v, u: env.physics.step(q, v, u))
     rows.append({"table": "env step", "part": f"physics step alone ({env.physics.name})",

@@ -57,10 +57,9 @@ def raw_batch_runner(env, num_envs: int, steps: int):
     return run
 
 
-def env_runner(env, num_envs: int, steps: int):
-    """(compiled rollout callable, compile seconds) for the training path:
-    `vector_step` under `lax.scan`, random actions drawn before timing (as
-    the raw row's are), so both sides time stepping alone."""
+def rollout_fn(env, num_envs: int):
+    """`(states, actions (T, N, nu)) -> states`: the training path's env
+    stepping, `vector_step` under `lax.scan`, to jit."""
     max_resets = max(1, num_envs // 16)
 
     def rollout(state, actions):
@@ -70,6 +69,14 @@ def env_runner(env, num_envs: int, steps: int):
         state, _ = jax.lax.scan(body, state, actions)
         return state
 
+    return rollout
+
+
+def env_runner(env, num_envs: int, steps: int):
+    """(compiled rollout callable, compile seconds) for the training path
+    (`rollout_fn`), random actions drawn before timing (as the raw row's
+    are), so both sides time stepping alone."""
+    rollout = rollout_fn(env, num_envs)
     # the same actions every repeat, as the raw row; the states differ anyway
     actions = jax.random.uniform(
         jax.random.PRNGKey(1), (steps, num_envs, env.action_size), minval=-1.0, maxval=1.0
