@@ -150,20 +150,28 @@ def compile_programs(s: Training) -> None:
         s.warm = artifacts.warm_start(shapes, Path(cfg["init_from"]))
     s.pool = ThreadPoolExecutor(1)
     init = s.pool.submit(lambda: jax.block_until_ready(traced_init.lower().compile()(key)))
-    episodes = int(cfg["eval_episodes"])  # 0 skips the final evaluation (and its compile)
-    if episodes > 0:
-        # the evaluation runs on one device, from host copies of the (replicated) policy
-        policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
-        program = jax.jit(evaluation(s.env, s.trainer, episodes))
-        s.evaluate_program = s.pool.submit(lambda: program.lower(*policy, _eval_key(cfg)).compile())
+    lower = lowerings(s.env, s.trainer, cfg, shapes, s.chunk)
+    if int(cfg["eval_episodes"]) > 0:  # 0 skips the final evaluation (and its compile)
+        s.evaluate_program = s.pool.submit(lambda: lower["evaluate"]().compile())
     t0 = time.perf_counter()
-    lowered = jax.jit(s.trainer.iterate, static_argnums=1, donate_argnums=0).lower(shapes, s.chunk)
+    lowered = lower["iterate"]()
     # tracing and lowering run in Python on every start; XLA's compile is
     # what a persistent-cache hit saves
     s.times["trace_s"] = time.perf_counter() - t0
     s.iterate = lowered.compile()
     s.times["compile_s"] = time.perf_counter() - t0
     s.state = init.result()
+
+
+def lowerings(env: Env, trainer: Trainer, cfg: dict, shapes: Any, chunk: int) -> dict[str, Callable[[], Any]]:
+    """`{"evaluate", "iterate"}`: each program a start compiles besides
+    `init`, as a call that traces and lowers it from the state's `shapes`."""
+    # the evaluation runs on one device, from host copies of the (replicated) policy
+    policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
+    evaluate = jax.jit(evaluation(env, trainer, int(cfg["eval_episodes"])))
+    iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0)
+    return {"evaluate": lambda: evaluate.lower(*policy, _eval_key(cfg)),
+            "iterate": lambda: iterate.lower(shapes, chunk)}
 
 
 def _eval_key(cfg: dict) -> jax.Array:

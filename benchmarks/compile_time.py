@@ -33,8 +33,7 @@ import jax
 import jax.numpy as jnp
 
 from armjax.config import build, compose
-from armjax.evaluate import evaluation
-from armjax.runner import schedule
+from armjax.runner import lowerings, schedule
 from benchmarks.common import print_table, write_results
 from benchmarks.env_throughput import rollout_fn
 
@@ -57,17 +56,12 @@ def timed(lower: Callable[[], Any], repeats: int) -> dict[str, float]:
 
 def program_rows(overrides: list[str], repeats: int) -> list[dict]:
     cfg = compose(overrides)
+    cfg["eval_episodes"] = int(cfg["eval_episodes"]) or 1000  # 0 would skip the evaluation's compile
     env, _, trainer = build(cfg)
     key = jax.random.PRNGKey(0)
     shapes = jax.jit(trainer.init).trace(key).out_info
-    policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
-    episodes = int(cfg["eval_episodes"]) or 1000
-    chunk = schedule(cfg)[0]
-    programs = {
-        "init": lambda: jax.jit(trainer.init).lower(key),
-        "evaluate": lambda: jax.jit(evaluation(env, trainer, episodes)).lower(*policy, key),
-        "iterate": lambda: jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0).lower(shapes, chunk),
-    }
+    programs = {"init": lambda: jax.jit(trainer.init).lower(key),
+                **lowerings(env, trainer, cfg, shapes, schedule(cfg)[0])}
     return [{"table": "programs", "part": name, **timed(lower, repeats)} for name, lower in programs.items()]
 
 
