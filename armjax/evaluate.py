@@ -188,16 +188,25 @@ def evaluation(env: Env, trainer: Trainer, episodes: int) -> Callable[..., dict[
     return run
 
 
+def jit_evaluation(env: Env, trainer: Trainer, episodes: int) -> Callable[..., dict[str, jax.Array]]:
+    """`evaluation` jitted. It runs once per compile, for a fraction of a
+    second, so on a CPU it is compiled by XLA's elemental emitters: ~40 %
+    faster to compile than the default fusion emitters, the same outcomes
+    (distances and returns differ in their last bits; benchmarks/results/choices.md)."""
+    options = {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else None
+    return jax.jit(evaluation(env, trainer, episodes), compiler_options=options)
+
+
 def evaluate(
     env: Env, trainer: Trainer, params: Any, obs_stats: RunningStats, key: jax.Array, episodes: int = 1000,
     program: Callable[..., dict[str, jax.Array]] | None = None,
 ) -> dict[str, dict[str, float]]:
     """`{"deterministic": {...}, "stochastic": {...}}` over the same `episodes` scenes.
 
-    `program`: `evaluation(env, trainer, episodes)` jitted or already
-    compiled (default: jitted here).
+    `program`: `jit_evaluation(env, trainer, episodes)` or its compiled
+    form (default: jitted here).
     """
-    program = program or jax.jit(evaluation(env, trainer, episodes))
+    program = program or jit_evaluation(env, trainer, episodes)
     out = jax.device_get(program(params, obs_stats, key))
     halves = {"deterministic": slice(0, episodes), "stochastic": slice(episodes, None)}
     return {mode: summarize({k: v[h] for k, v in out.items()}) for mode, h in halves.items()}

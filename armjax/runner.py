@@ -31,7 +31,7 @@ import numpy as np
 from armjax import artifacts, checkpoint, parallel
 from armjax.config import build, plain, ppo_config, validate
 from armjax.envs.base import Env
-from armjax.evaluate import evaluate, evaluation
+from armjax.evaluate import evaluate, jit_evaluation
 from armjax.ppo import Trainer, TrainState
 from armjax.render import render_policy_video
 from armjax.spaces.base import ActionSpace
@@ -168,7 +168,7 @@ def lowerings(env: Env, trainer: Trainer, cfg: dict, shapes: Any, chunk: int) ->
     `init`, as a call that traces and lowers it from the state's `shapes`."""
     # the evaluation runs on one device, from host copies of the (replicated) policy
     policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
-    evaluate = jax.jit(evaluation(env, trainer, int(cfg["eval_episodes"])))
+    evaluate = jit_evaluation(env, trainer, int(cfg["eval_episodes"]))
     iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0)
     return {"evaluate": lambda: evaluate.lower(*policy, _eval_key(cfg)),
             "iterate": lambda: iterate.lower(shapes, chunk)}
