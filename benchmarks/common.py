@@ -21,20 +21,38 @@ RESULTS_DIR = Path(__file__).resolve().parent / "results"
 PACKAGES = ("armjax", "jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "brax", "torch", "stable-baselines3", "gymnasium")
 
 
-def cpu_model() -> str:
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's fields of /proc/cpuinfo (empty where there is none)."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        text = Path("/proc/cpuinfo").read_text()
     except OSError:
-        pass
-    return platform.processor() or "unknown"
+        return {}
+    fields = {}
+    for line in text.split("\n\n")[0].splitlines():
+        key, _, value = line.partition(":")
+        fields[key.strip()] = value.strip()
+    return fields
+
+
+def cpu_model() -> str:
+    return _cpuinfo().get("model name") or platform.processor() or "unknown"
+
+
+def cpu_generation() -> dict[str, Any]:
+    """Family and model numbers and the widest vector instructions: a cloud VM
+    named only "AMD EPYC" runs on hosts of different generations, and XLA's
+    vectorised code gains more than MuJoCo C's from AVX-512."""
+    info = _cpuinfo()
+    flags = set(info.get("flags", "").split())
+    isa = next((name for name, flag in (("avx512", "avx512f"), ("avx2", "avx2")) if flag in flags), None)
+    return {"cpu_family": info.get("cpu family"), "cpu_model_number": info.get("model"), "vector_isa": isa}
 
 
 def machine() -> dict[str, Any]:
     dev = jax.devices()[0]
     return {
         "cpu": cpu_model(),
+        **cpu_generation(),
         "cores": os.cpu_count(),
         "jax_backend": jax.default_backend(),
         "device": dev.device_kind,

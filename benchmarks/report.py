@@ -71,8 +71,11 @@ def machine_line(doc: dict) -> str:
     if isinstance(load, dict):
         b, a = ([round(x, 2) for x in load.get(k) or []] for k in ("before", "after"))
         load_s = f"; 1/5/15-min load average before {b}, after {a} (shared machine)"
+    generation = ""
+    if m.get("cpu_family"):
+        generation = f" (family {m['cpu_family']} model {m['cpu_model_number']}, {m.get('vector_isa') or 'no AVX2'})"
     return (
-        f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores, JAX backend {m.get('jax_backend', '?')} "
+        f"{m.get('cpu', '?')}{generation}, {m.get('cores', '?')} cores, JAX backend {m.get('jax_backend', '?')} "
         f"({m.get('device', '?')}); {doc.get('date', '?')}{load_s}. Versions: {vers}."
     )
 
