@@ -105,7 +105,11 @@ def test_run_directory_and_bitwise_resume_after_sigkill_ctrl_c_and_a_damaged_che
     data = max((p for p in (killed / "checkpoints" / str(steps[-1])).rglob("*") if p.is_file() and "ocdbt" in str(p)),
                key=lambda p: p.stat().st_size)
     data.write_bytes(b"\0" * data.stat().st_size)
-    out = _train(tmp_path, "resume=" + str(killed), "eval_episodes=0")
+    # a later start of programs compiled before compiles nothing: the persistent cache serves them all
+    logged = {**os.environ, "JAX_DEBUG_LOG_MODULES": "jax._src.compiler"}
+    out = _train(tmp_path, "resume=" + str(killed), "eval_episodes=0", env=logged)
+    assert "Persistent compilation cache hit for 'jit_iterate'" in out.stderr
+    assert "PERSISTENT COMPILATION CACHE MISS" not in out.stderr
     assert f"resumed at {steps[-2]}" in out.stdout and "eval          skipped" in out.stdout
     assert f"checkpoint {steps[-1]} skipped" in out.stderr
     assert not (killed / "eval.json").exists()
