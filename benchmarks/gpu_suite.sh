@@ -21,7 +21,7 @@ sections=("$@")
 for section in "${sections[@]}"; do
   case "$section" in
     env) python benchmarks/env_throughput.py --backends chain mjx --envs 4096 16384 65536 --repeats 3 ;;
-    train) python benchmarks/train_throughput.py --backends mjx --envs 16384 65536 --repeats 3 --no-raw ;;
+    train) python benchmarks/train_throughput.py --backends chain mjx --envs 16384 65536 --repeats 3 --no-raw ;;
     solve) python benchmarks/time_to_solve.py --physics mjx --num-envs 16384 --minibatches 16 --seeds 0 1 2 --cold-warm ;;
     # shellcheck disable=SC2086  # a list of seeds
     obstacles) python benchmarks/obstacles.py --seeds ${OBSTACLE_SEEDS:-0 1} --timeout 300 ;;

@@ -1,10 +1,10 @@
 """End-to-end PPO training env steps/s (rollout + update), against the physics alone.
 
     python benchmarks/train_throughput.py                          # CPU: mujoco backend
-    python benchmarks/train_throughput.py --backends mjx --envs 16384 65536
+    python benchmarks/train_throughput.py --backends chain mjx --envs 16384 65536 --no-raw
 
 For each backend and env count, a compiled chunk of `--iterations` PPO
-iterations (the shipped arm_reach PPO settings, env count overridden) is timed
+iterations (the task's shipped PPO settings, env count overridden) is timed
 after compilation. In the same run, alternating with it:
 
 * `raw`: `mujoco.batch.Batch` stepping of the same model from a Python loop,
@@ -16,23 +16,28 @@ after compilation. In the same run, alternating with it:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 
 import jax
 
 from armjax import envs, spaces
+from armjax.config import compose, ppo_config
 from armjax.ppo import PPOConfig, make_train
 from armjax.runner import enable_compile_cache
 from benchmarks.common import print_table, write_results
 from benchmarks.env_throughput import elapsed, env_runner, raw_batch_runner
 
-# armjax/configs/ppo/arm_reach.yaml
-SHIPPED = dict(rollout_length=16, num_epochs=4, num_minibatches=8, learning_rate=1e-3, hidden=(64, 64))
+
+def shipped(task: str) -> PPOConfig:
+    """The PPO settings `python train.py env=<task>` trains with."""
+    return ppo_config(compose([f"env={task}"]))
 
 
-def trainer_runner(env, num_envs: int, iterations: int, minibatches: int):
-    cfg = PPOConfig(**{**SHIPPED, "num_minibatches": minibatches}, num_envs=num_envs, total_env_steps=10**12)
+def trainer_runner(env, ppo: PPOConfig, num_envs: int, iterations: int, minibatches: int | None):
+    cfg = dataclasses.replace(ppo, num_envs=num_envs, total_env_steps=10**12,
+                              num_minibatches=minibatches or ppo.num_minibatches)
     tr = make_train(env, spaces.make("continuous", env), cfg)
     state = jax.jit(tr.init)(jax.random.PRNGKey(0))
     t0 = time.perf_counter()
@@ -51,10 +56,10 @@ def trainer_runner(env, num_envs: int, iterations: int, minibatches: int):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="arm_reach", choices=envs.names())
-    p.add_argument("--backends", nargs="+", default=["mujoco"], choices=["mujoco", "mjx"])
+    p.add_argument("--backends", nargs="+", default=["mujoco"], choices=["mujoco", "mjx", "chain"])
     p.add_argument("--envs", nargs="+", type=int, default=[1024, 4096])
     p.add_argument("--iterations", type=int, default=5, help="PPO iterations per timed call")
-    p.add_argument("--minibatches", type=int, default=8)
+    p.add_argument("--minibatches", type=int, default=None, help="default: the task's")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--no-raw", action="store_true", help="skip the MuJoCo C ceiling (e.g. on a GPU host)")
     p.add_argument("--compile-cache", default=None)
@@ -62,11 +67,12 @@ def main() -> None:
     args = p.parse_args()
     enable_compile_cache(args.compile_cache)
 
+    ppo = shipped(args.env)
     rows = []
     for backend in args.backends:
         env = envs.make(args.env, physics=backend)
         for n in args.envs:
-            train, compile_s, work = trainer_runner(env, n, args.iterations, args.minibatches)
+            train, compile_s, work = trainer_runner(env, ppo, n, args.iterations, args.minibatches)
             steps = work // n  # control steps per timed call, for the bare and raw rows
             bare, _ = env_runner(env, n, steps)
             raw = None if args.no_raw else raw_batch_runner(env, n, steps)
@@ -89,7 +95,7 @@ def main() -> None:
                 row["ratio_to_raw"] = statistics.median(r / t for r, t in zip(t_raw, t_train))
             rows.append(row)
             print_table([row], header=len(rows) == 1)
-    write_results("train_throughput", rows, {**vars(args), "ppo": SHIPPED}, tag=args.tag)
+    write_results("train_throughput", rows, {**vars(args), "ppo": dataclasses.asdict(ppo)}, tag=args.tag)
 
 
 if __name__ == "__main__":
