@@ -23,7 +23,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from benchmarks.common import cpu_model  # noqa: E402
+from benchmarks.common import cpu_generation, cpu_model  # noqa: E402
 
 REFERENCE = ROOT / "tests" / "reference"
 RUNS = {
@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
                 (ref / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in got["metrics"]))
                 (ref / "eval.json").write_text(json.dumps(got["eval"], indent=2) + "\n")
                 (ref / "command.json").write_text(json.dumps(
-                    {"overrides": RUNS[name], "cpu": cpu_model()}, indent=2) + "\n")
+                    {"overrides": RUNS[name], "cpu": cpu_model(), **cpu_generation()}, indent=2) + "\n")
                 print(f"{name}: recorded {len(got['metrics'])} iterations")
                 continue
             want = {"metrics": [json.loads(x) for x in (ref / "metrics.jsonl").read_text().splitlines() if x],

@@ -12,3 +12,7 @@ reward_scales: {collision: -50.0, collision_horizon: 1.0, proximity: -0.5}
 link_clearance_obs: true
 # a goal pose may lie inside the proximity margin: fade the term there
 proximity_fade: 0.1
+# a command that would bring two links within 5 mm of each other, and closer
+# than now, is held (benchmarks/results/choices.md: no self-collision left,
+# and fewer collisions in all)
+self_guard: 0.005

@@ -18,3 +18,5 @@ action_delay: [0, 2]
 action_noise: 0.05
 obs_noise: {qpos: 0.005, qvel: 0.05, target: 0.005, obstacles: 0.005}
 history: 2
+# arm_reach_obstacles' self-collision guard is untried on this task
+self_guard: null

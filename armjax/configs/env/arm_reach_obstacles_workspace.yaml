@@ -13,3 +13,5 @@ sample_candidates: 64
 # the settle recipe of arm_reach_workspace (benchmarks/results/choices.md)
 reward_scales: {hold: 0.5}
 target_fine_scale: 0.05
+# arm_reach_obstacles' self-collision guard is untried on this task
+self_guard: null

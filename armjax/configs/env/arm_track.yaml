@@ -18,3 +18,5 @@ reward_scales: {tracking: -5.0, progress: 2.0}
 # the end-effector-to-target vector at centimetre scale: without it the
 # policy ends 2-3 cm off held-out targets
 target_fine_scale: 0.05
+# arm_reach_obstacles' self-collision guard is untried on this task
+self_guard: null
