@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import functools
 import json
 import os
 import platform
@@ -21,6 +22,7 @@ RESULTS_DIR = Path(__file__).resolve().parent / "results"
 PACKAGES = ("armjax", "jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "brax", "torch", "stable-baselines3", "gymnasium")
 
 
+@functools.cache  # cpu_model and cpu_generation both read it, once a process
 def _cpuinfo() -> dict[str, str]:
     """The first processor's fields of /proc/cpuinfo (empty where there is none)."""
     try:
