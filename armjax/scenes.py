@@ -22,9 +22,9 @@ import numpy as np
 
 from armjax.artifacts import Run
 from armjax.config import make_env
-from armjax.deploy import SafetyConfig, filtered_actor
 from armjax.envs.base import Env, State
 from armjax.evaluate import make_actor, reach_summary, rollout_episodes
+from armjax.safety import SafetyConfig, filtered_actor
 
 HELDOUT_SEED = 7_000_001
 
@@ -110,7 +110,7 @@ def evaluate_run(
 
     `env`: evaluate in this env instead of the run's own (same observation
     and action sizes), e.g. one with perturbed dynamics. `safety`: a
-    `armjax.deploy.SafetyConfig` that every command passes through.
+    `armjax.safety.SafetyConfig` that every command passes through.
     """
     env = run.env if env is None else env
 

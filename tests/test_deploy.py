@@ -1,6 +1,4 @@
-"""ONNX export of trained policies and the safety filter on commands."""
-
-import functools
+"""ONNX export of trained policies."""
 
 import jax
 import jax.numpy as jnp
@@ -46,7 +44,7 @@ def test_onnx_policy_matches_jax(obstacle_env, tmp_path, space_name, activation)
     run = _run(obstacle_env, space_name, activation, head_scale=1000.0)
     path = deploy.export_onnx(run, tmp_path / "loud.onnx")
     assert deploy.onnx_gap(run, path, obs) < 1e-3
-    assert np.abs(deploy._jax_actions(run, obs)).max() == 1.0
+    assert np.abs(deploy.export._jax_actions(run, obs)).max() == 1.0
 
 
 @pytest.mark.parametrize("space_name", ["joint_steps", "flat_discrete", "multi_discrete"])
@@ -58,7 +56,7 @@ def test_onnx_discrete_policy_matches_jax(obstacle_env, tmp_path, space_name):
     run = _run(obstacle_env, space_name, head_scale=300.0)
     path = deploy.export_onnx(run, tmp_path / "policy.onnx")
     assert deploy.onnx_gap(run, path, obs) == 0.0
-    want = deploy._jax_actions(run, obs)
+    want = deploy.export._jax_actions(run, obs)
     assert want.shape == (256, obstacle_env.action_size) and len(np.unique(want, axis=0)) > 1
 
 
@@ -67,46 +65,3 @@ def test_export_refuses_what_it_cannot_express(obstacle_env, tmp_path):
         deploy.export_onnx(_run(obstacle_env, "h_ppo"), tmp_path / "x.onnx")
     with pytest.raises(ValueError, match="ppo.activation='gelu' cannot be exported"):
         deploy.export_onnx(_run(obstacle_env, "continuous", "gelu"), tmp_path / "x.onnx")
-    with pytest.raises(ValueError, match="the last must be 0.0"):
-        deploy.SafetyConfig(fractions=(1.0, 0.5))
-
-
-def test_safety_filter_never_commands_into_the_margin(obstacle_env):
-    """Random full-scale commands for 40 steps in 64 obstacle scenes: through
-    the filter, the commanded arm's margin to obstacles and table never falls
-    below min(min_clearance, its previous value); without it, it does."""
-    env, cfg = obstacle_env, deploy.SafetyConfig(min_clearance=0.02)
-    check = jax.vmap(deploy.safety_filter(env, cfg))
-    margin = jax.vmap(lambda s: env.collision_margin(s.physics.ctrl, s.info["obstacles"]))
-    states = env.reset_batch(jax.random.split(jax.random.PRNGKey(3), 64))
-    step = jax.vmap(env.step_episode)
-
-    @functools.partial(jax.jit, static_argnums=2)
-    def run(states, key, filtered):
-        def body(s, k):
-            a = jax.random.choice(k, jnp.asarray([-1.0, 1.0]), (64, env.action_size))
-            if filtered:
-                a, flags = check(s, a)
-            nxt = step(s, a)
-            return nxt, (margin(s), margin(nxt))
-        return jax.lax.scan(body, states, jax.random.split(key, 40))[1]
-
-    key = jax.random.PRNGKey(4)
-    before, after = run(states, key, True)
-    assert bool(jnp.all(after >= jnp.minimum(cfg.min_clearance, before) - 1e-6))
-    before, after = run(states, key, False)
-    assert bool(jnp.any(after < jnp.minimum(cfg.min_clearance, before) - 1e-6))
-
-
-def test_safety_filter_holds_on_nonfinite_and_passes_clear_commands(obstacle_env):
-    env = obstacle_env
-    check = deploy.safety_filter(env, deploy.SafetyConfig(min_clearance=0.0))
-    state = jax.tree.map(lambda x: x[0], env.reset_batch(jax.random.split(jax.random.PRNGKey(0), 1)))
-    a, flags = check(state, jnp.full(env.action_size, jnp.nan))
-    assert bool(flags["nonfinite"]) and np.array_equal(np.asarray(a), np.zeros(env.action_size))
-    # no obstacles anywhere near (all slots off): any command passes whole
-    far = state.replace(info={**state.info, "obstacles": {**state.info["obstacles"],
-                                                          "active": jnp.zeros_like(state.info["obstacles"]["active"])}})
-    cmd = jnp.full(env.action_size, 0.3)
-    a, flags = check(far, cmd)
-    assert float(flags["fraction"]) == 1.0 and np.allclose(np.asarray(a), 0.3)

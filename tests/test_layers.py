@@ -16,14 +16,16 @@ LAYERS = (
     ("physics", "kinematics", "mjcf", "self_collision"),  # the arm: integrators, kinematics, its own collisions
     ("envs",),  # tasks: reset / step
     ("spaces", "curriculum", "adapters"),  # what sits on an env: actions, schedules, other RL stacks
+    ("safety",),  # the checker's rules over a state and a command (JAX and NumPy twins)
     ("ppo",),  # the compiled trainer
     ("parallel", "checkpoint", "evaluate"),  # around the trainer: devices, state on disk, rollouts
     ("config",),  # settings -> env, space, trainer
     ("artifacts",),  # run directories: Run, load_run, metrics
-    ("render", "deploy"),  # what is done with a trained run
+    ("render",),  # what is done with a trained run
     ("scenes",),  # held-out scene sets, played with or without the safety filter
     ("planning",),  # IK, planners and trajectories, and the planner-guided stack played on scenes
     ("runner",),  # the host loop
+    ("deploy",),  # off the trainer: export, safety on the robot side, shaping, the real-time loop, adaptation
     ("cli", "__main__"),  # command lines
 )
 # function-level imports kept on purpose: optional extras, and backends that
@@ -126,16 +128,16 @@ def test_no_import_cycles():
 
 
 def test_a_reintroduced_cycle_is_caught(tmp_path):
-    """The check works: a copy of the package with a deploy <-> scenes cycle fails it."""
+    """The check works: a copy of the package with a safety <-> scenes cycle fails it."""
     import shutil
 
     copy = tmp_path / "armjax"
     shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    deploy = copy / "deploy.py"
-    deploy.write_text(deploy.read_text() + "\nfrom armjax import scenes  # noqa\n")
+    safety = copy / "safety.py"
+    safety.write_text(safety.read_text() + "\nfrom armjax import scenes  # noqa\n")
     graph = import_graph(copy)
-    assert ["armjax.deploy", "armjax.scenes", "armjax.deploy"] in cycles(graph)
-    assert "armjax.deploy imports armjax.scenes, a higher layer" in violations(graph)
+    assert ["armjax.safety", "armjax.scenes", "armjax.safety"] in cycles(graph)
+    assert "armjax.safety imports armjax.scenes, a higher layer" in violations(graph)
 
 
 @pytest.mark.parametrize("module", ["armjax.cli.train", "armjax.envs.reach.env"])

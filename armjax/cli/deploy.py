@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armjax import deploy, scenes
+from armjax import deploy, safety, scenes
 from armjax.cli.runs import load
 
 
@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("safety", help="held-out scenes with the safety filter off and on")
     s.add_argument("run_dir", type=Path)
     s.add_argument("--episodes", type=int, default=1000)
-    s.add_argument("--min-clearance", type=float, nargs="+", default=[deploy.SafetyConfig.min_clearance],
+    s.add_argument("--min-clearance", type=float, nargs="+", default=[safety.SafetyConfig.min_clearance],
                    help="one filter per value (m)")
     s.add_argument("--json", type=Path, default=None, help="also write the table here")
     args = p.parse_args(argv)
@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {path} ({path.stat().st_size:,} bytes); max |onnx - jax| over "
                   f"{len(obs)} held-out observations: {gap:.2e}")
             return 0 if gap < 1e-4 else 1
-        filters = {f"min_clearance={m}": deploy.SafetyConfig(min_clearance=m) for m in args.min_clearance}
+        filters = {f"min_clearance={m}": safety.SafetyConfig(min_clearance=m) for m in args.min_clearance}
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
