@@ -3,9 +3,14 @@
     python -m armjax deploy export runs/foo -o policy.onnx   # writes and verifies the graph
     python -m armjax deploy safety runs/foo --min-clearance 0 0.01   # held-out scenes, filter off / on
 
-One module per part: `export` (ONNX graphs).
+One module per part: `export` (ONNX graphs), `robot` (the driver protocol,
+the simulated arm, a log replayer), `shaping` (policy targets to servo setpoints).
 """
 
 from armjax.deploy.export import EXPORTABLE_SPACES, export_onnx, onnx_gap, onnx_model
+from armjax.deploy.robot import JointState, LogReplayer, Mismatch, RobotFault, RobotInterface, SimRobot, Trace
+from armjax.deploy.shaping import ExponentialFilter, NoShaping, RuckigShaper, ShapingConfig, make_shaper
 
-__all__ = ["EXPORTABLE_SPACES", "export_onnx", "onnx_gap", "onnx_model"]
+__all__ = ["EXPORTABLE_SPACES", "export_onnx", "onnx_gap", "onnx_model",
+           "JointState", "LogReplayer", "Mismatch", "RobotFault", "RobotInterface", "SimRobot", "Trace",
+           "ExponentialFilter", "NoShaping", "RuckigShaper", "ShapingConfig", "make_shaper"]

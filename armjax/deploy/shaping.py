@@ -164,15 +164,22 @@ class RuckigShaper:
 class ShapingConfig:
     """Which shaper, and its limits. `max_velocity` None: the env's
     `velocity_limits` (the policy's own per-step bound, so a full-speed policy
-    is not slowed down). The acceleration and jerk defaults bound a full-speed
-    start to ~0.1 s and ~0.03 s of ramp-up (a step of 0.063 rad, the
-    largest policy step, then takes ~3 policy steps to reach at rest),
-    against the ~1e4 rad/s² and ~1e7 rad/s³ the unshaped step commands."""
+    is not slowed down).
+
+    The acceleration and jerk defaults come from the env's timing: reach the
+    top speed (3.14 rad/s) in about 1.5 policy steps (3.14 / 0.03 s ≈ 100
+    rad/s²) with the acceleration ramped up within one (100 / 0.02 s = 5000
+    rad/s³). Against the unshaped step (~1.6e4 rad/s² and ~1.6e7 rad/s³
+    commanded, ~1e6 rad/s³ measured) that cuts the arm's peak jerk ~170x,
+    while the shaped arm strays ~0.03 rad RMS from the unshaped one
+    (`benchmarks/shaping.py`; 30 and 1000 give ~650x and 0.055 rad). On
+    hardware, lower them to the arm's rated joint limits where those are
+    smaller. `alpha` 0.2: a time constant of ~9 ms, half a policy step."""
 
     kind: str = "ruckig"  # ruckig | exponential | none
     max_velocity: tuple[float, ...] | None = None  # rad/s, per joint; None: the env's velocity_limits
-    max_acceleration: float = 30.0  # rad/s², every joint
-    max_jerk: float = 1000.0  # rad/s³, every joint
+    max_acceleration: float = 100.0  # rad/s², every joint
+    max_jerk: float = 5000.0  # rad/s³, every joint
     alpha: float = 0.2  # exponential: the share of the remaining gap closed a servo tick
 
     def __post_init__(self):
