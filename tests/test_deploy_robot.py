@@ -168,7 +168,9 @@ def test_fault_hooks(model):
     frozen = r.read()
     r.inject_fault("stale")
     _hold(r, HOME, 4)
-    assert r.read() is frozen and r.now() - r.read().stamp == pytest.approx(4 * 0.002)
+    stale = r.read()
+    assert stale.stamp == frozen.stamp and np.array_equal(stale.qpos, frozen.qpos)
+    assert r.now() - stale.stamp == pytest.approx(4 * 0.002)
     r.inject_fault("raise", ticks=1)
     with pytest.raises(RobotFault):
         r.read()

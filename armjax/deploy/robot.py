@@ -201,6 +201,11 @@ class _Pacer:
                 "overruns": self.overruns}
 
 
+def _copied(s: JointState) -> JointState:
+    """A reading the caller may change without changing the driver's log."""
+    return JointState(s.stamp, s.qpos.copy(), s.qvel.copy())
+
+
 def _quat_z_to(v: np.ndarray) -> np.ndarray:
     """The unit quaternion (w, x, y, z) turning +z onto `v` (identity for ~0)."""
     n = np.linalg.norm(v)
@@ -244,6 +249,7 @@ class SimRobot:
         self._rng = np.random.default_rng(seed)
         self._pacer = _Pacer(servo_dt)
         self._slots = self._obstacle_slots()
+        self._shown: list[int | None] = [None] * len(self._slots)  # the active geom of each slot
         self._arm_geoms = [g for g in range(self.model.ngeom)
                            if self.model.geom_group[g] == 3 and self.model.body_dofnum[self.model.geom_bodyid[g]] > 0]
         self.reset(self.model.qpos0.copy())
@@ -312,7 +318,6 @@ class SimRobot:
             i = len(slots)
             slots.append((self.model.body(f"obstacle_{i}").id, self.model.geom(f"obstacle_{i}_sphere").id,
                           self.model.geom(f"obstacle_{i}_capsule").id))
-        self._shown: list[int | None] = [None] * len(slots)
         return slots
 
     def _vector(self, x: np.ndarray, n: int, what: str) -> np.ndarray:
@@ -328,11 +333,11 @@ class SimRobot:
         fault began ("stale"), or `RobotFault` ("raise")."""
         f = self._fault
         if f is None:
-            return self._reading
+            return _copied(self._reading)
         if f.kind == "lost":
             return None
         if f.kind == "stale":
-            return f.frozen
+            return _copied(f.frozen)
         raise RobotFault(f"injected read fault at t={self.time:.3f} s")
 
     def command(self, q_target: np.ndarray) -> None:
