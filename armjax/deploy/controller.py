@@ -1,0 +1,331 @@
+"""The robot-side loop: read → observe → infer → check → shape → command.
+
+Two rates: once per policy period (50 Hz) the controller reads the arm,
+builds the observation, runs the exported policy, passes its joint targets
+through the safety checker and hands them to the shaper; at every servo tick
+in between (500 Hz) it reads the arm again and commands the shaper's next
+setpoint. Each cycle has a deadline (its servo tick); the time of every stage
+is recorded, so `latency()` gives the table a robot engineer asks for first.
+
+Faults are handled where they show, each logged with its time:
+
+* an inference slower than its budget: its result is dropped and the last
+  safe target held;
+* a non-finite command, or the checker firing `trips_to_stop` policy steps in
+  a row: stop, then retreat to home along a path the planner checks;
+* a lost reading (`read` returns None or raises) or a stale one (its stamp
+  does not advance for `stale_ticks` servo ticks): stop;
+* a target out of reach, or a plan that fails: refused before the arm moves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from armjax.deploy.robot import JointState, RobotInterface
+
+POLICY_STAGES = ("read", "observe", "infer", "check", "shape", "command")
+SERVO_STAGES = ("read", "shape", "command")
+# how an episode ended (the first four as the env counts them)
+OUTCOMES = ("success", "collision", "timeout", "refused", "plan_failed", "stopped", "retreated")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    servo_dt: float = 0.002  # s: the servo rate, 500 Hz
+    realtime: bool = True  # pace every tick to the wall clock (False: as fast as it runs, for evaluations)
+    inference_budget: float = 0.001  # s: an inference slower than this is an overrun
+    stale_ticks: int = 5  # servo ticks without a new reading before it counts as stale
+    trips_to_stop: int = 5  # policy steps in a row with the checker firing before a stop
+
+    def __post_init__(self) -> None:
+        for name in ("servo_dt", "inference_budget"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
+        for name in ("stale_ticks", "trips_to_stop"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)}: must be >= 1")
+
+
+class Policy(Protocol):
+    def __call__(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class Checker(Protocol):
+    def check(self, qpos: np.ndarray, qvel: np.ndarray, prev_target: np.ndarray, target: np.ndarray,
+              obstacles: dict | None) -> tuple[np.ndarray, Any]: ...
+
+
+class Shaper(Protocol):
+    def reset(self, q: np.ndarray) -> None: ...
+
+    def set_target(self, q: np.ndarray) -> None: ...
+
+    def next(self) -> np.ndarray: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class Event:
+    t: float  # s since the episode started
+    kind: str  # overrun, nonfinite, checker_trips, lost, stale, refused, plan_failed, retreat, safety:<rule>
+    detail: str = ""
+
+
+@dataclasses.dataclass
+class Episode:
+    outcome: str
+    steps: int
+    final_distance: float
+    min_world_margin: float
+    min_self_margin: float
+    events: list[Event]
+
+
+class _Fault(Exception):
+    """A fault that ends the episode: `kind` is its event, `retreat` whether to go home."""
+
+    def __init__(self, kind: str, detail: str, retreat: bool):
+        super().__init__(detail)
+        self.kind, self.detail, self.retreat = kind, detail, retreat
+
+
+class Timing:
+    """Per-stage durations (s) of policy cycles and servo ticks, and deadline misses."""
+
+    def __init__(self) -> None:
+        self.policy: dict[str, list[float]] = {s: [] for s in POLICY_STAGES + ("cycle",)}
+        self.servo: dict[str, list[float]] = {s: [] for s in SERVO_STAGES + ("cycle",)}
+        self.misses = {"policy": 0, "servo": 0}
+        self.cycles = {"policy": 0, "servo": 0}
+
+    def table(self) -> list[dict[str, Any]]:
+        """Rows of (loop, stage, n, p50, p99, max) in microseconds."""
+        rows = []
+        for loop, stages in (("policy", self.policy), ("servo", self.servo)):
+            for stage, values in stages.items():
+                if values:
+                    us = 1e6 * np.asarray(values)
+                    rows.append({"loop": loop, "stage": stage, "n": len(us), "p50_us": float(np.median(us)),
+                                 "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max())})
+        return rows
+
+
+@dataclasses.dataclass
+class _Cycle:
+    """What one policy step leaves for the next."""
+
+    target: np.ndarray  # the last safe joint targets
+    action: np.ndarray  # the action the observation reports as previous
+    stamp: float
+    unchanged: int = 0  # servo ticks since the reading last advanced
+    trips: int = 0  # policy steps in a row with the checker firing
+
+
+class Task(Protocol):
+    """The robot side's view of one task (`armjax.deploy.observe.TaskModel`)."""
+
+    episode_length: int
+    ctrl_dt: float
+    home: np.ndarray
+
+    def start(self, scene: Any) -> str | None: ...  # None, or why the scene is refused
+
+    @property
+    def obstacles(self) -> dict | None: ...
+
+    def observe(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, prev_action: np.ndarray,
+                step: int) -> np.ndarray: ...
+
+    def command(self, ctrl: np.ndarray, action: np.ndarray, step: int) -> np.ndarray: ...
+
+    def judge(self, qpos: np.ndarray, step: int) -> tuple[float, float, float, bool]: ...
+
+
+Retreat = Callable[[np.ndarray, dict | None], "np.ndarray | None"]  # (q, obstacles) -> (T, nu) path home or None
+
+
+class Controller:
+    """Runs one policy on one robot behind the checker and the shaper.
+
+    `retreat(q, obstacles)`: a planner-checked path of joint targets (one per
+    policy step) from `q` to home, or None when none is found; without it a
+    stop stays a stop.
+    """
+
+    def __init__(self, robot: RobotInterface, task: Task, policy: Policy, checker: Checker, shaper: Shaper,
+                 config: ControllerConfig = ControllerConfig(), retreat: Retreat | None = None,
+                 log: Callable[[dict], None] | None = None):
+        ticks = task.ctrl_dt / config.servo_dt
+        if abs(ticks - round(ticks)) > 1e-6 or round(ticks) < 1:
+            raise ValueError(f"servo_dt={config.servo_dt}: the policy period {task.ctrl_dt} s must be a whole "
+                             "number of servo periods")
+        self.robot, self.task, self.policy, self.checker, self.shaper = robot, task, policy, checker, shaper
+        self.config, self.retreat, self.log = config, retreat, log
+        self.ticks = int(round(ticks))
+        self.timing = Timing()
+        self._next = 0.0  # the wall-clock time of the next servo tick
+        self._t0 = 0.0
+
+    # ------------------------------------------------------------- episodes
+    def run(self, scene: Any) -> Episode:
+        """One episode from where the arm stands: refused, or played to its end."""
+        self._t0 = time.perf_counter()
+        events: list[Event] = []
+        refusal = self.task.start(scene)  # planning, where the task plans, happens here: before the arm moves
+        if refusal is not None:
+            kind = "plan_failed" if refusal.startswith("plan") else "refused"
+            return Episode(kind, 0, float("nan"), float("nan"), float("nan"), [Event(self._since(), kind, refusal)])
+        self._next = time.perf_counter()
+        cycle = _Cycle(target=np.zeros(len(self.task.home)), action=np.zeros(len(self.task.home)), stamp=-np.inf)
+        margins = [np.inf, np.inf]
+        try:
+            reading = self._read(cycle)
+            cycle.target = np.array(reading.qpos, np.float64)
+            self.shaper.reset(cycle.target)
+            for step in range(self.task.episode_length + 1):
+                start = time.perf_counter()
+                if step > 0:
+                    reading = self._read(cycle)
+                read = time.perf_counter()
+                dist, world, own, success = self.task.judge(reading.qpos, step)
+                margins = [min(margins[0], world), min(margins[1], own)]
+                if world < 0 or own < 0 or success or step == self.task.episode_length:
+                    outcome = "collision" if world < 0 or own < 0 else "success" if success else "timeout"
+                    if outcome == "collision":
+                        self.robot.stop()
+                    return Episode(outcome, step, dist, *margins, events)
+                self._policy_cycle(reading, cycle, step, events, start, read)
+                for _ in range(self.ticks - 1):
+                    self._servo_tick(cycle)
+        except _Fault as fault:
+            return self._fault(fault, cycle, events, margins)
+        raise AssertionError("unreachable")
+
+    def _fault(self, fault: _Fault, cycle: _Cycle, events: list[Event], margins: list[float]) -> Episode:
+        events.append(Event(self._since(), fault.kind, fault.detail))
+        self.robot.stop()
+        outcome = "stopped"
+        if fault.retreat and self.retreat is not None:
+            outcome = self._go_home(cycle, events)
+        dist = float("nan")
+        return Episode(outcome, -1, dist, *margins, events)
+
+    def _go_home(self, cycle: _Cycle, events: list[Event]) -> str:
+        """Follows the planner's path home; a fault on the way stops the arm there."""
+        try:
+            reading = self._read()
+            path = self.retreat(np.asarray(reading.qpos), self.task.obstacles)
+            if path is None:
+                events.append(Event(self._since(), "retreat", "no clear path home: holding"))
+                return "stopped"
+            events.append(Event(self._since(), "retreat", f"{len(path)} steps home"))
+            self.shaper.reset(reading.qpos)
+            for target in path:
+                self.shaper.set_target(np.asarray(target))
+                for _ in range(self.ticks):
+                    self._servo_tick(cycle)
+            return "retreated"
+        except _Fault as fault:
+            events.append(Event(self._since(), fault.kind, fault.detail))
+            self.robot.stop()
+            return "stopped"
+
+    # --------------------------------------------------------------- cycles
+    def _policy_cycle(self, reading: JointState, cycle: _Cycle, step: int, events: list[Event],
+                      start: float, read: float) -> None:
+        """observe → infer → check → shape → command, on the period's first reading."""
+        now = time.perf_counter
+        t_judged = now()  # the outcome check in between is the evaluation's, not the robot's
+        obs = self.task.observe(reading.qpos, reading.qvel, cycle.target, cycle.action, step)
+        t_obs = now()
+        action = self.policy(obs)
+        t_inf = now()
+        if t_inf - t_obs > self.config.inference_budget:
+            events.append(Event(self._since(), "overrun", f"inference {1e6 * (t_inf - t_obs):.0f} us: held"))
+            cycle.action = np.zeros_like(cycle.action)
+        elif not np.isfinite(action).all():
+            raise _Fault("nonfinite", f"policy step {step}: non-finite action", retreat=True)
+        else:
+            self._checked(reading, cycle, self.task.command(cycle.target, action, step), events)
+            cycle.action = np.asarray(action, np.float64)
+        t_check = now()
+        self.shaper.set_target(cycle.target)
+        setpoint = self.shaper.next()
+        t_shape = now()
+        self.robot.command(setpoint)
+        t_cmd = now()
+        stages = self.timing.policy
+        for name, a, b in (("read", start, read), ("observe", t_judged, t_obs), ("infer", t_obs, t_inf),
+                           ("check", t_inf, t_check), ("shape", t_check, t_shape), ("command", t_shape, t_cmd)):
+            stages[name].append(b - a)
+        stages["cycle"].append((read - start) + (t_cmd - t_judged))
+        if self.log is not None:
+            self.log({"t": self._since(), "step": step, "qpos": reading.qpos.tolist(), "qvel": reading.qvel.tolist(),
+                      "action": cycle.action.tolist(), "target": cycle.target.tolist(), "setpoint": setpoint.tolist()})
+        self._pace("policy")
+
+    def _checked(self, reading: JointState, cycle: _Cycle, target: np.ndarray, events: list[Event]) -> None:
+        """The checker on `target`; its safe targets become the cycle's, and N trips in a row a fault."""
+        safe, verdict = self.checker.check(reading.qpos, reading.qvel, cycle.target, target, self.task.obstacles)
+        if verdict.fired:
+            cycle.trips += 1
+            events.append(Event(self._since(), f"safety:{verdict.first}", f"{verdict.action}"))
+            if cycle.trips >= self.config.trips_to_stop:
+                raise _Fault("checker_trips", f"the checker fired {cycle.trips} policy steps in a row", retreat=True)
+        else:
+            cycle.trips = 0
+        cycle.target = np.asarray(safe, np.float64)
+
+    def _servo_tick(self, cycle: _Cycle) -> None:
+        now = time.perf_counter
+        t0 = now()
+        self._read(cycle)
+        t1 = now()
+        setpoint = self.shaper.next()
+        t2 = now()
+        self.robot.command(setpoint)
+        t3 = now()
+        stages = self.timing.servo
+        for name, a, b in (("read", t0, t1), ("shape", t1, t2), ("command", t2, t3), ("cycle", t0, t3)):
+            stages[name].append(b - a)
+        self._pace("servo")
+
+    def _read(self, cycle: _Cycle) -> JointState:
+        """The arm's state; a lost or stale reading is a fault (stop, no retreat: the arm's state is unknown)."""
+        try:
+            reading = self.robot.read()
+        except Exception as err:  # a driver's error of any kind means the same: no state
+            raise _Fault("lost", f"read() raised {type(err).__name__}: {err}", retreat=False) from err
+        if reading is None or not (np.isfinite(reading.qpos).all() and np.isfinite(reading.qvel).all()):
+            raise _Fault("lost", "no reading" if reading is None else "non-finite reading", retreat=False)
+        if reading.stamp <= cycle.stamp:
+            cycle.unchanged += 1
+            if cycle.unchanged >= self.config.stale_ticks:
+                raise _Fault("stale", f"no new reading for {cycle.unchanged} servo ticks "
+                                      f"(stamp {reading.stamp:.4f} s)", retreat=False)
+        else:
+            cycle.unchanged, cycle.stamp = 0, reading.stamp
+        return reading
+
+    def _pace(self, loop: str) -> None:
+        """Waits for the next servo tick; a cycle that ends after it missed its deadline."""
+        self.timing.cycles[loop] += 1
+        if not self.config.realtime:
+            return
+        self._next += self.config.servo_dt
+        remaining = self._next - time.perf_counter()
+        if remaining < 0:
+            self.timing.misses[loop] += 1
+            self._next = time.perf_counter()  # a late tick starts the schedule again, it does not rush to catch up
+            return
+        if remaining > 3e-4:  # sleep most of the way, spin the rest: sleep alone wakes ~0.1 ms late
+            time.sleep(remaining - 3e-4)
+        while time.perf_counter() < self._next:
+            pass
+
+    def _since(self) -> float:
+        return time.perf_counter() - self._t0

@@ -1,0 +1,283 @@
+"""The robot side's copy of a reach task, in NumPy: observation, command, outcome.
+
+On the robot there is no env state to step: the controller has a reading
+of the arm, the scene it was given (target, obstacles, a plan) and its own
+last command. `TaskModel` turns those into the observation the policy was
+trained on (the env's features in the env's layout, frame history included),
+turns the policy's action into joint targets as the env does (increment,
+joint limits, the tracking feed-forward, the self-collision guard), and
+judges the outcome with the env's geometry (success radius, settling, table,
+obstacle and self clearances). A test holds it to the env's own observation
+and commands; NumPy keeps it inside the cycle's budget, where a JAX call
+costs ~90 us of dispatch alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import numpy as np
+
+from armjax.envs.base import Env, State
+from armjax.geometry import segment_segment_distance_np
+from armjax.kinematics import NumpyChain
+
+
+@dataclasses.dataclass(frozen=True)
+class Measure:
+    """The geometry of one configuration (or a batch, leading axes)."""
+
+    ee: np.ndarray  # (..., 3)
+    link_slot: np.ndarray | None  # (..., links, slots) clearance to each obstacle, inf for empty slots
+    table: np.ndarray  # (...,) clearance to the table, inf where it is not checked
+    self_pairs: np.ndarray  # (..., pairs) clearance of each link pair the ACM checks
+
+    @property
+    def world(self) -> np.ndarray:
+        """`env.collision_margin`: the smaller of the table's and the obstacles' clearance."""
+        if self.link_slot is None:
+            return self.table
+        return np.minimum(self.table, self.link_slot.min(axis=(-2, -1)))
+
+    @property
+    def own(self) -> np.ndarray:
+        """`env.self_clearance`: inf without checked pairs."""
+        return self.self_pairs.min(axis=-1) if self.self_pairs.shape[-1] else np.full(self.table.shape, np.inf)
+
+
+class NumpyGeometry:
+    """The env's clearances (`armjax.envs.reach.scene.Scene`) in NumPy: the end
+    effector, and the link capsules' distances to the table, the obstacles
+    and each other. `measure` makes one forward-kinematics pass and one
+    batched segment-distance call for all of them: on the robot side the cost
+    is the count of NumPy calls, not the size of their arrays."""
+
+    def __init__(self, env: Env):
+        self.chain = NumpyChain.from_chain(env.chain)
+        self.radius = self.chain.radius
+        self.table_height = env.config.table_height if env.config.table_collision else None
+        self.table_checked = np.asarray(env.scene.table_checked, bool)
+        pairs = np.asarray(env.scene.self_pairs, np.intp).reshape(-1, 2)
+        self.pair_i, self.pair_j = pairs[:, 0], pairs[:, 1]
+
+    def base(self) -> np.ndarray:
+        """The world position of the first joint's frame: where the arm stands."""
+        return self.chain.terms[0][0][:3, 3].copy()
+
+    def ee(self, qpos: np.ndarray) -> np.ndarray:
+        return self.chain.ee_and_capsules(qpos)[0]
+
+    def measure(self, qpos: np.ndarray, obstacles: dict | None) -> Measure:
+        ee, a, b = self.chain.ee_and_capsules(np.asarray(qpos, np.float64))
+        lead, links = a.shape[:-2], a.shape[-2]
+        i, j = self.pair_i, self.pair_j
+        starts, ends, radii = [a[..., i, :]], [b[..., i, :]], [self.radius[i]]
+        others, other_ends, other_radii = [a[..., j, :]], [b[..., j, :]], [self.radius[j]]
+        if obstacles is not None:
+            slots = len(obstacles["active"])
+            o_a, o_b = obstacles["center"] - obstacles["half_axis"], obstacles["center"] + obstacles["half_axis"]
+            starts.append(np.repeat(a, slots, axis=-2))
+            ends.append(np.repeat(b, slots, axis=-2))
+            radii.append(np.repeat(self.radius, slots))
+            others.append(np.broadcast_to(np.tile(o_a, (links, 1)), lead + (links * slots, 3)))
+            other_ends.append(np.broadcast_to(np.tile(o_b, (links, 1)), lead + (links * slots, 3)))
+            other_radii.append(np.tile(np.asarray(obstacles["radius"], np.float64), links))
+        d = segment_segment_distance_np(*(np.concatenate(x, axis=-2) for x in (starts, ends, others, other_ends)))
+        gap = d - np.concatenate(radii) - np.concatenate(other_radii)
+        pairs, link_slot = gap[..., : len(i)], None
+        if obstacles is not None:
+            link_slot = gap[..., len(i):].reshape(lead + (links, slots))
+            link_slot = np.where(np.asarray(obstacles["active"], bool), link_slot, np.inf)
+        table = np.full(lead, np.inf)
+        if self.table_height is not None:
+            low = np.minimum(a[..., 2], b[..., 2]) - self.radius - self.table_height
+            table = np.where(self.table_checked, low, np.inf).min(axis=-1)
+        return Measure(ee, link_slot, table, pairs)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """One episode as the robot side is given it."""
+
+    start: np.ndarray  # (nq,) the arm's start pose
+    target: np.ndarray  # (3,) the Cartesian target, m
+    obstacles: dict[str, np.ndarray] | None = None  # as the env's info["obstacles"]
+    goal_qpos: np.ndarray | None = None  # the planner's goal, where known
+
+
+def scenes_from_states(states: State) -> list[Scene]:
+    """The episodes of a batch of first states (`armjax.scenes.scene_set`), as `Scene`s."""
+    host = {"start": np.asarray(states.physics.qpos), "target": np.asarray(states.info["target"]),
+            "goal": np.asarray(states.info["goal_qpos"])}
+    obstacles = states.info.get("obstacles")
+    obstacles = None if obstacles is None else {k: np.asarray(v) for k, v in obstacles.items()}
+    return [Scene(host["start"][i], host["target"][i],
+                  None if obstacles is None else {k: v[i] for k, v in obstacles.items()}, host["goal"][i])
+            for i in range(len(host["start"]))]
+
+
+Planner = Callable[[Scene], "np.ndarray | None"]  # a scene -> its joint targets per policy step, or None
+
+
+class TaskModel:
+    """`armjax.deploy.controller.Task` for the reach tasks (`ArmReach`), tracking included.
+
+    `planner`: for a tracking policy, the plan of each scene (IK → OMPL →
+    TOPP-RA), made in `start` before the arm moves.
+    """
+
+    def __init__(self, env: Env, planner: Planner | None = None):
+        c = self.config = env.config
+        self.episode_length, self.ctrl_dt = c.episode_length, c.ctrl_dt
+        self.geometry = NumpyGeometry(env)
+        self.lo, self.hi = np.asarray(env.joint_low, np.float64), np.asarray(env.joint_high, np.float64)
+        self.mid, self.half = (self.hi + self.lo) / 2, (self.hi - self.lo) / 2
+        self.step_size = np.asarray(env.step_size, np.float64)
+        self.radius = float(env.workspace_radius)
+        self.home = np.asarray(env.scene.home, np.float64)[: len(self.lo)]
+        self.layout = env.observation_layout
+        self.tracking = env.bank is not None
+        if self.tracking and planner is None:
+            raise ValueError("a tracking policy needs a planner: its observation holds the plan")
+        self.planner = planner
+        self.reach = _reach(self.geometry, self.lo, self.hi)
+        self._scene: Scene | None = None
+        self._measured: tuple[np.ndarray, Measure] | None = None
+        self._own_cache: dict[bytes, float] = {}
+
+    # ---------------------------------------------------------------- scene
+    @property
+    def obstacles(self) -> dict | None:
+        return None if self._scene is None else self._scene.obstacles
+
+    def start(self, scene: Scene) -> str | None:
+        """Takes `scene`; returns why it is refused, or None. A target beyond
+        the arm's reach is refused before anything moves, as is a scene whose
+        plan fails (for a tracking policy)."""
+        far = np.linalg.norm(np.asarray(scene.target) - self.reach[0])
+        if far > self.reach[1]:
+            return f"target {np.round(scene.target, 3).tolist()} is {far:.3f} m from the base, beyond the " \
+                   f"arm's reach of {self.reach[1]:.3f} m"
+        self._scene, self._plan = scene, None
+        if self.tracking:
+            plan = self.planner(scene)
+            if plan is None:
+                return "plan failed: no collision-free path to the target"
+            self._plan = np.asarray(plan, np.float64)
+        self._prev_ee = self.geometry.ee(np.asarray(scene.start, np.float64))
+        self._settled = 0
+        self._history: list[np.ndarray] = []
+        self._measured, self._own_cache = None, {}
+        return None
+
+    # ---------------------------------------------------------- observation
+    def observe(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, prev_action: np.ndarray,
+                step: int) -> np.ndarray:
+        """The policy's observation, as `ArmReach` builds it (newest frame first)."""
+        c, r, scene = self.config, self.radius, self._scene
+        q = np.asarray(qpos, np.float64)
+        m = self._measure(q)
+        ee = m.ee
+        to_target = scene.target - ee
+        parts = [(q[: len(self.lo)] - self.mid) / self.half, np.tanh(np.asarray(qvel) / c.velocity_obs_scale),
+                 ee / r, scene.target / r, to_target / r, [np.linalg.norm(to_target) / r], prev_action]
+        if c.target_fine_scale > 0:
+            parts.append(np.tanh(to_target / c.target_fine_scale))
+        if c.has_obstacles:
+            parts += self._obstacle_features(m)
+        if c.self_clearance_obs:
+            parts.append(np.clip(m.self_pairs, 0.0, c.clearance_obs_scale) / c.clearance_obs_scale)
+        if self.tracking:
+            parts += self._plan_features(np.asarray(ctrl, np.float64), step)
+        frame = np.concatenate([np.ravel(p) for p in parts]).astype(np.float32)
+        if c.history == 1:
+            return frame
+        # the env starts an episode's history with copies of its first frame
+        self._history = ([frame] + self._history)[: c.history] if self._history else [frame] * c.history
+        return np.concatenate(self._history)
+
+    def _measure(self, qpos: np.ndarray) -> Measure:
+        """The geometry at `qpos`, once per reading: the outcome check and the observation share it."""
+        if self._measured is None or not np.array_equal(self._measured[0], qpos):
+            self._measured = (np.array(qpos), self.geometry.measure(qpos, self._scene.obstacles))
+        return self._measured[1]
+
+    def _obstacle_features(self, m: Measure) -> list:
+        c, r, obstacles, ee = self.config, self.radius, self._scene.obstacles, m.ee
+        scale = c.clearance_obs_scale
+        per_link = m.link_slot
+        per_slot = per_link.min(axis=0)
+        nearest = int(np.argmin(per_slot))
+        active = np.asarray(obstacles["active"], bool)
+        rel = np.where(active[:, None], obstacles["center"] - ee, 0.0)
+        parts = [rel.ravel() / r, np.where(active[:, None], obstacles["half_axis"] / r, 0.0).ravel(),
+                 np.where(active, obstacles["radius"] / r, 0.0), active.astype(np.float64), rel[nearest] / r,
+                 [np.clip(per_slot[nearest], 0.0, scale) / scale]]
+        if c.link_clearance_obs:
+            parts.append(np.clip(per_link.min(axis=1), 0.0, scale) / scale)
+        return parts
+
+    def _reference(self, step: int) -> np.ndarray:
+        return self._plan[min(step, len(self._plan) - 1)]
+
+    def _plan_features(self, ctrl: np.ndarray, step: int) -> list:
+        """`armjax.envs.reach.track.features` for this scene's plan."""
+        out = [np.clip((self._reference(step + k) - ctrl) / (k * self.step_size), -2.0, 2.0)
+               for k in self.config.track_lookahead]
+        length = len(self._plan)
+        return out + [[1.0 - min(step, length) / max(length, 1)]]
+
+    # -------------------------------------------------------------- command
+    def command(self, ctrl: np.ndarray, action: np.ndarray, step: int) -> np.ndarray:
+        """The joint targets `action` leads to from targets `ctrl`, as the env's step makes them."""
+        c = self.config
+        applied = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+        if self.tracking and c.track_feedforward:
+            length = len(self._plan)
+            share = c.track_residual if c.track_fade is None else \
+                c.track_residual * np.clip((length - 1 + c.track_fade - step) / c.track_fade, 0.0, 1.0)
+            feedforward = np.clip((self._reference(step + 1) - ctrl) / self.step_size, -1.0, 1.0)
+            applied = np.clip(share * applied + feedforward, -1.0, 1.0)
+        new = np.clip(ctrl + applied * self.step_size, self.lo, self.hi)
+        if c.self_guard is not None:
+            # the env's guard: hold where the new targets bring two links within
+            # the margin and closer than the current targets have them
+            now, then = self._own(ctrl), self._own(new)
+            if not (then >= c.self_guard or then >= now):
+                return np.asarray(ctrl, np.float64)
+        return new
+
+    def _own(self, q: np.ndarray) -> float:
+        """The self clearance of joint targets; the last step's new targets are this step's current ones."""
+        key = q.tobytes()
+        if key not in self._own_cache:
+            self._own_cache = {k: v for k, v in list(self._own_cache.items())[-1:]}
+            self._own_cache[key] = float(self.geometry.measure(q, None).own)
+        return self._own_cache[key]
+
+    # -------------------------------------------------------------- outcome
+    def judge(self, qpos: np.ndarray, step: int) -> tuple[float, float, float, bool]:
+        """(distance to the target, world margin, self margin, success) at a policy step, as the env ends episodes."""
+        c = self.config
+        m = self._measure(np.asarray(qpos, np.float64))
+        ee = m.ee
+        dist = float(np.linalg.norm(self._scene.target - ee))
+        world, own = float(m.world), float(m.own)
+        speed = float(np.linalg.norm(ee - self._prev_ee)) / c.ctrl_dt
+        self._prev_ee = ee
+        reached = dist < c.success_radius and world >= 0 and own >= 0
+        if step == 0:
+            return dist, world, own, False
+        if c.success_mode == "touch":
+            return dist, world, own, reached
+        self._settled = self._settled + 1 if reached and speed <= c.settle_speed else 0
+        return dist, world, own, self._settled >= c.settle_steps
+
+
+def _reach(geometry: NumpyGeometry, lo: np.ndarray, hi: np.ndarray, samples: int = 4096) -> tuple[np.ndarray, float]:
+    """(the base's position, the farthest the end effector gets from it over
+    random configurations, plus 5 %): a target beyond that cannot be reached."""
+    q = np.random.default_rng(0).uniform(lo, hi, (samples, len(lo)))
+    base = geometry.base()
+    return base, 1.05 * float(np.linalg.norm(geometry.ee(q) - base, axis=-1).max())
