@@ -199,8 +199,9 @@ def test_stop_holds_the_arm_where_it_is(model):
     _hold(r, HOME + STEP, 25)
     r.stop()
     held = r.true_state().qpos
-    q = _hold(r, HOME - STEP, 200)  # ignored
-    assert r.stopped and np.abs(q[-1] - held).max() < 2e-3
+    assert r.stopped and np.allclose(r.ctrl, held)  # the targets in flight are dropped
+    q = _hold(r, HOME - STEP, 200)  # the next command releases the hold (a retreat after a stop)
+    assert not r.stopped and np.abs(q[-1] - (HOME - STEP)).max() < 2e-3
 
 
 def test_trace_logs_every_tick_and_the_replayer_gives_it_back(model, tmp_path):

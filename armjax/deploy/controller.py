@@ -217,7 +217,7 @@ class Controller:
     def _go_home(self, cycle: _Cycle, events: list[Event]) -> str:
         """Follows the planner's path home; a fault on the way stops the arm there."""
         try:
-            reading = self._read()
+            reading = self._read(cycle)
             path = self.retreat(np.asarray(reading.qpos), self.task.obstacles)
             if path is None:
                 events.append(Event(self._since(), "retreat", "no clear path home: holding"))

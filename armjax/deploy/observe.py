@@ -61,10 +61,6 @@ class NumpyGeometry:
         pairs = np.asarray(env.scene.self_pairs, np.intp).reshape(-1, 2)
         self.pair_i, self.pair_j = pairs[:, 0], pairs[:, 1]
 
-    def base(self) -> np.ndarray:
-        """The world position of the first joint's frame: where the arm stands."""
-        return self.chain.terms[0][0][:3, 3].copy()
-
     def ee(self, qpos: np.ndarray) -> np.ndarray:
         return self.chain.ee_and_capsules(qpos)[0]
 
@@ -141,7 +137,7 @@ class TaskModel:
         if self.tracking and planner is None:
             raise ValueError("a tracking policy needs a planner: its observation holds the plan")
         self.planner = planner
-        self.reach = _reach(self.geometry, self.lo, self.hi)
+        self.reach = _reach(env, self.geometry, self.lo, self.hi)
         self._scene: Scene | None = None
         self._measured: tuple[np.ndarray, Measure] | None = None
         self._own_cache: dict[bytes, float] = {}
@@ -275,9 +271,11 @@ class TaskModel:
         return dist, world, own, self._settled >= c.settle_steps
 
 
-def _reach(geometry: NumpyGeometry, lo: np.ndarray, hi: np.ndarray, samples: int = 4096) -> tuple[np.ndarray, float]:
-    """(the base's position, the farthest the end effector gets from it over
-    random configurations, plus 5 %): a target beyond that cannot be reached."""
+def _reach(env: Env, geometry: NumpyGeometry, lo: np.ndarray, hi: np.ndarray,
+           samples: int = 4096) -> tuple[np.ndarray, float]:
+    """(the first joint's position, the farthest the end effector gets from it
+    over random configurations, plus 5 %): a target beyond that cannot be reached."""
     q = np.random.default_rng(0).uniform(lo, hi, (samples, len(lo)))
-    base = geometry.base()
+    first = min(b for b, j in enumerate(env.chain.body_qadr) if j >= 0)
+    base = np.asarray(env.chain.body_poses(np.zeros(env.model.nq, np.float32))[0][first], np.float64)
     return base, 1.05 * float(np.linalg.norm(geometry.ee(q) - base, axis=-1).max())

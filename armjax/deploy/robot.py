@@ -342,15 +342,15 @@ class SimRobot:
 
     def command(self, q_target: np.ndarray) -> None:
         """Sends joint position targets (rad) and advances one servo period.
-        After `stop()` the arm holds where it stopped and commands are ignored
-        (logged as sent) until `reset`."""
+        After `stop()` the next command releases the hold (a retreat is
+        commanded after a stop)."""
         q = self._vector(q_target, self.nu, "q_target")
         self._log.append((self._reading.stamp, self._reading.qpos, self._reading.qvel, q))
-        if not self._stopped:
-            if self._queue:
-                self._queue.append(q)
-                q = self._queue.popleft()
-            self.data.ctrl[:] = q
+        self._stopped = False
+        if self._queue:
+            self._queue.append(q)
+            q = self._queue.popleft()
+        self.data.ctrl[:] = q
         for _ in range(self.substeps):
             mujoco.mj_step(self.model, self.data)
         self._tick += 1
@@ -360,8 +360,9 @@ class SimRobot:
             self._pacer.wait()
 
     def stop(self) -> None:
-        """Brakes on: the servos hold the pose the arm has now (the latency
-        queue is flushed: a stop does not wait behind commands in flight)."""
+        """Brakes on: the servos hold the pose the arm has now until the next
+        command (the latency queue is flushed: a stop does not wait behind
+        commands in flight)."""
         self._stopped = True
         self.data.ctrl[:] = self.data.qpos[: self.nu]
         self._queue = collections.deque(self.data.ctrl.copy() for _ in range(self.latency_ticks))

@@ -1,0 +1,184 @@
+"""The robot-side loop (`armjax.deploy.controller`) and its task model
+(`armjax.deploy.observe`): the twin of the env, and every fault injected."""
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from armjax import scenes
+from armjax.deploy.controller import Controller, ControllerConfig
+from armjax.deploy.observe import Scene, TaskModel, scenes_from_states
+from armjax.deploy.robot import SimRobot
+from armjax.deploy.shaping import NoShaping
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    fired: bool
+    first: str = ""
+    action: str = ""
+
+
+class PassChecker:
+    """Lets every command through: the controller's own handling under test."""
+
+    def check(self, qpos, qvel, prev_target, target, obstacles):
+        return target, Verdict(False)
+
+
+class TrippingChecker:
+    def check(self, qpos, qvel, prev_target, target, obstacles):
+        return prev_target, Verdict(True, "jump", "hold")
+
+
+class GoalPolicy:
+    """Steers the commanded targets straight at the scene's goal configuration
+    (observation feature `qpos` back to radians): a policy that reaches."""
+
+    def __init__(self, task: TaskModel, env):
+        self.task, self.goal = task, None
+        self.qpos = env.observation_layout["qpos"]
+
+    def __call__(self, obs):
+        q = self.task.mid + obs[self.qpos] * self.task.half
+        return np.clip((self.goal - q) / self.task.step_size, -1.0, 1.0)
+
+
+@pytest.fixture(scope="module")
+def held(obstacle_env):
+    return scenes.scene_set(obstacle_env, 6)
+
+
+@pytest.fixture(scope="module")
+def open_scenes(reach_env):
+    """Scenes without obstacles: the scripted straight-line policy reaches them."""
+    return scenes_from_states(scenes.scene_set(reach_env, 6))
+
+
+def _controller(env, policy=None, checker=None, retreat=None, **config):
+    task = TaskModel(env)
+    robot = SimRobot(env.model, realtime=False)
+    policy = policy or GoalPolicy(task, env)
+    ctl = Controller(robot, task, policy, checker or PassChecker(), NoShaping(env.action_size),
+                     ControllerConfig(realtime=False, **config), retreat=retreat)
+    return ctl, robot, task, policy
+
+
+def _play(ctl, robot, scene, policy=None):
+    robot.reset(scene.start)
+    if isinstance(policy, GoalPolicy):
+        policy.goal = scene.goal_qpos
+    return ctl.run(scene)
+
+
+def test_task_model_is_the_env_twin(obstacle_env, held):
+    """Observation, commands and outcome equal the env's along random-action episodes."""
+    env = obstacle_env
+    task = TaskModel(env)
+    step = jax.jit(env.step_episode)
+    rng = np.random.default_rng(0)
+    for i, scene in enumerate(scenes_from_states(held)[:3]):
+        s = jax.tree.map(lambda x: x[i], held)
+        assert task.start(scene) is None
+        obs = task.observe(*(np.asarray(x) for x in (s.physics.qpos, s.physics.qvel, s.physics.ctrl)),
+                           np.zeros(env.action_size), 0)
+        np.testing.assert_allclose(obs, np.asarray(s.obs), atol=1e-5)
+        for t in range(25):
+            a = rng.uniform(-1, 1, env.action_size).astype(np.float32)
+            want = task.command(np.asarray(s.physics.ctrl, np.float64), a, t)
+            s = step(s, jnp.asarray(a))
+            np.testing.assert_allclose(want, np.asarray(s.physics.ctrl), atol=1e-6)
+            q = np.asarray(s.physics.qpos)
+            obs = task.observe(q, np.asarray(s.physics.qvel), np.asarray(s.physics.ctrl), a, t + 1)
+            np.testing.assert_allclose(obs, np.asarray(s.obs), atol=1e-5)
+            _, world, own, success = task.judge(q, t + 1)
+            assert success == bool(s.metrics["success"]) and (world < 0 or own < 0) == bool(s.metrics["collision"])
+            if s.done:
+                break
+
+
+def test_a_reaching_policy_succeeds_through_the_controller(reach_env, open_scenes):
+    ctl, robot, task, policy = _controller(reach_env)
+    outcomes = [_play(ctl, robot, sc, policy).outcome for sc in open_scenes]
+    assert outcomes.count("success") == len(outcomes), outcomes
+    t = ctl.timing
+    assert t.cycles["servo"] == 9 * t.cycles["policy"]  # 10 servo ticks a policy step, the first the policy's
+    assert {r["stage"] for r in t.table()} >= {"read", "observe", "infer", "check", "shape", "command", "cycle"}
+
+
+def test_out_of_reach_target_is_refused_before_the_arm_moves(reach_env, open_scenes):
+    ctl, robot, task, policy = _controller(reach_env)
+    scene = dataclasses.replace(open_scenes[0], target=np.array([3.0, 0.0, 0.5]))
+    robot.reset(scene.start)
+    ep = ctl.run(scene)
+    assert ep.outcome == "refused" and "beyond the arm's reach" in ep.events[0].detail
+    assert robot.time == 0.0  # not one servo tick
+
+
+@pytest.mark.parametrize("fault", ["lost", "stale", "raise"])
+def test_lost_or_stale_state_stops_the_arm(reach_env, open_scenes, fault):
+    ctl, robot, task, policy = _controller(reach_env)
+    scene = open_scenes[0]
+    robot.reset(scene.start)
+    policy.goal = scene.goal_qpos
+    robot.inject_fault(fault)
+    ep = ctl.run(scene)
+    assert ep.outcome == "stopped" and robot.stopped
+    assert ep.events[-1].kind == ("stale" if fault == "stale" else "lost")
+
+
+def test_inference_overrun_holds_the_last_safe_command(reach_env, open_scenes):
+    class Slow(GoalPolicy):
+        calls = 0
+
+        def __call__(self, obs):
+            Slow.calls += 1
+            if Slow.calls == 3:
+                time.sleep(0.005)
+            return super().__call__(obs)
+
+    task_env = reach_env
+    ctl, robot, task, _ = _controller(task_env)
+    policy = Slow(task, task_env)
+    ctl.policy = policy
+    ep = _play(ctl, robot, open_scenes[0], policy)
+    overruns = [e for e in ep.events if e.kind == "overrun"]
+    assert len(overruns) == 1 and ep.outcome == "success"
+
+
+@pytest.mark.parametrize("fault", ["nonfinite", "checker_trips"])
+def test_nonfinite_or_repeated_trips_stop_then_retreat_home(reach_env, open_scenes, fault):
+    home_calls = []
+
+    def retreat(q, obstacles):
+        home_calls.append(q)
+        return np.linspace(q, task_home, 20)
+
+    class NaNAt(GoalPolicy):
+        step = 0
+
+        def __call__(self, obs):
+            NaNAt.step += 1
+            return np.full(6, np.nan) if NaNAt.step == 4 else super().__call__(obs)
+
+    env = reach_env
+    checker = TrippingChecker() if fault == "checker_trips" else None
+    ctl, robot, task, policy = _controller(env, checker=checker, retreat=retreat, trips_to_stop=3)
+    task_home = task.home
+    if fault == "nonfinite":
+        policy = ctl.policy = NaNAt(task, env)
+    ep = _play(ctl, robot, open_scenes[0], policy)
+    kinds = [e.kind for e in ep.events]
+    assert ep.outcome == "retreated" and fault in kinds and "retreat" in kinds and len(home_calls) == 1
+    np.testing.assert_allclose(robot.true_state().qpos, task_home, atol=0.05)
+
+
+def test_bad_controller_settings_name_the_value(reach_env):
+    with pytest.raises(ValueError, match="servo_dt=0.003: the policy period 0.02 s must be a whole number"):
+        _controller(reach_env, servo_dt=0.003)
+    with pytest.raises(ValueError, match="trips_to_stop=0: must be >= 1"):
+        ControllerConfig(trips_to_stop=0)
