@@ -7,6 +7,7 @@ so every arm–obstacle clearance is a segment–segment distance minus radii.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 _EPS = 1e-9
@@ -69,3 +70,40 @@ def segment_segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Arra
     t = t_clamped
     closest = tuple((x1 + s * u1) - (x2 + t * u2) for x1, u1, x2, u2 in zip(p1, d1, p2, d2))
     return jnp.sqrt(_dot(closest, closest))
+
+
+# ------------------------------------------------------------- NumPy twins
+# The robot-side safety checker (`armjax.safety.SafetyChecker`) runs these in
+# NumPy, without JAX, once per command. A segment distance is unique, so the
+# twin need not follow the JAX branches: it takes the same clamped steps
+# (s from the unconstrained solution, t for it, s again for the clamped t)
+# from the five dot products alone, in float64. Per call the cost is the
+# count of NumPy operations, not the size of the arrays: no 3-vectors are
+# formed, and a caller with many pairs gets their dot products from one
+# Gram matrix (`SafetyChecker`).
+def segment_distance_from_dots(a: np.ndarray, b: np.ndarray, c: np.ndarray, e: np.ndarray, f: np.ndarray,
+                               rr: np.ndarray) -> np.ndarray:
+    """Distance between segments p1 + s d1 and p2 + t d2 from a = d1.d1,
+    b = d1.d2, c = d1.r, e = d2.d2, f = d2.r, rr = r.r (r = p1 - p2).
+
+    s is solved once more for the clamped t in every case: where t was not
+    clamped that gives s back, and for a point-like second segment (e ~ 0)
+    it is the point's projection."""
+    denom = a * e - b * b
+    s = (b * f - c * e) / np.maximum(denom, _EPS) * (denom > _EPS)
+    s = np.minimum(np.maximum(s, 0.0), 1.0)
+    t = np.minimum(np.maximum((b * s + f) / np.maximum(e, _EPS), 0.0), 1.0)
+    s = np.minimum(np.maximum((b * t - c) / np.maximum(a, _EPS), 0.0), 1.0)
+    # |r + s d1 - t d2|^2, expanded over the dot products
+    d2 = rr + s * (s * a + 2.0 * (c - t * b)) + t * (t * e - 2.0 * f)
+    return np.sqrt(np.maximum(d2, 0.0))
+
+
+def segment_segment_distance_np(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """`segment_segment_distance` in NumPy; all (..., 3), broadcasting."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+
+    def dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return (u * v).sum(-1)
+
+    return segment_distance_from_dots(dot(d1, d1), dot(d1, d2), dot(d1, r), dot(d2, d2), dot(d2, r), dot(r, r))

@@ -209,3 +209,106 @@ def chain_from_model(
         capsule_half=np.array(model.geom_size[caps, 1]),
         capsule_radius=np.array(model.geom_size[caps, 0]),
     )
+
+
+# ------------------------------------------------------------ NumPy twin
+def _homogeneous(rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3], t[:3, 3] = rot, pos
+    return t
+
+
+def _hinge_terms(axis: np.ndarray, anchor: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(E0, E1, E2): a hinge about `axis` through `anchor` by angle θ is the
+    4×4 transform E0 + sin θ E1 + (1 - cos θ) E2 (Rodrigues: R = I + sin θ K
+    + (1 - cos θ) K², and the anchor stays put: translation (I - R) anchor)."""
+    x, y, z = (float(v) for v in axis)
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    e1, e2 = np.zeros((4, 4)), np.zeros((4, 4))
+    e1[:3, :3], e1[:3, 3] = k, -k @ anchor
+    e2[:3, :3], e2[:3, 3] = k @ k, -(k @ k) @ anchor
+    return np.eye(4), e1, e2
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class NumpyChain:
+    """`Chain.ee_and_capsules` in NumPy (float64), for code that must not call
+    JAX (the robot-side safety checker). Built once from a `Chain`'s constants:
+    each hinge is one 4×4 transform linear in (sin θ, cos θ), welded bodies are
+    folded into the constants, so a call costs a fixed, small number of NumPy
+    operations (their count, not the arrays' size, is what a call costs) for
+    any batch of configurations."""
+
+    angle_index: np.ndarray  # (2 joints,) qpos index of each hinge, twice: sin θ, then sin(θ + π/2) = cos θ
+    angle_shift: np.ndarray  # (2 joints,) 0, then π/2
+    joint_parent: tuple[int, ...]  # per hinge: the hinge whose frame it hangs from, -1 the world
+    constant: np.ndarray  # (joints, 4, 4): each hinge's transform is constant + (sin, cos) @ linear
+    linear: np.ndarray  # (joints, 2, 16)
+    frame_points: np.ndarray  # (joints + 1, m, 4): homogeneous points per frame (the world first), zero-padded
+    point_slot: np.ndarray  # (points,) where each point lands in the flattened (frames × m) result
+    radius: np.ndarray  # (capsules,)
+
+    @classmethod
+    def from_chain(cls, chain: Chain) -> "NumpyChain":
+        frame, offset = {0: -1}, {0: np.eye(4)}  # per body: hinge frame and the fixed transform from it
+        qadr, parents, terms = [], [], []
+        for b in range(1, chain.nbody):
+            if not chain.body_in_arm[b]:
+                continue
+            p = chain.body_parent[b]
+            fixed = offset[p] @ _homogeneous(chain.body_rot[b], chain.body_pos[b])
+            if chain.body_qadr[b] < 0:
+                frame[b], offset[b] = frame[p], fixed
+                continue
+            terms.append([fixed @ e for e in _hinge_terms(chain.joint_axis[b], chain.joint_pos[b])])
+            qadr.append(chain.body_qadr[b])
+            parents.append(frame[p])
+            frame[b], offset[b] = len(qadr) - 1, np.eye(4)
+        terms = np.asarray(terms, np.float64).reshape(-1, 3, 4, 4)
+        n = len(chain.capsule_body)
+        half = chain.capsule_axis * chain.capsule_half[:, None]
+        bodies = list(chain.capsule_body) * 2 + [chain.site_body]
+        local = list(chain.capsule_center - half) + list(chain.capsule_center + half) + [chain.site_pos]
+        return cls(angle_index=np.asarray(qadr * 2, np.intp), angle_shift=np.repeat([0.0, np.pi / 2], len(qadr)),
+                   joint_parent=tuple(parents),
+                   # E0 + sin E1 + (1 - cos) E2 = (E0 + E2) + sin E1 - cos E2
+                   constant=terms[:, 0] + terms[:, 2],
+                   linear=np.stack([terms[:, 1], -terms[:, 2]], axis=1).reshape(-1, 2, 16),
+                   **_by_frame([frame[b] + 1 for b in bodies],
+                               [offset[b] @ np.append(p, 1.0) for b, p in zip(bodies, local)], len(qadr) + 1),
+                   radius=np.asarray(chain.capsule_radius, np.float64).reshape(n))
+
+    def points_world(self, qpos: np.ndarray) -> np.ndarray:
+        """(..., points, 3) at `qpos` (..., nq): the capsules' starts a0 ... a(n-1), their
+        ends b0 ... b(n-1), then the site."""
+        sc = np.sin(np.asarray(qpos, np.float64)[..., self.angle_index] + self.angle_shift)
+        lead, joints = sc.shape[:-1], len(self.joint_parent)
+        coef = np.swapaxes(sc.reshape(lead + (2, joints)), -1, -2)[..., None, :]  # (..., joints, 1, 2)
+        hinge = (coef @ self.linear).reshape(lead + (joints, 4, 4)) + self.constant
+        frames = np.empty(lead + (joints + 1, 4, 4))
+        frames[..., 0, :, :] = _EYE4
+        for j, parent in enumerate(self.joint_parent):
+            np.matmul(frames[..., parent + 1, :, :], hinge[..., j, :, :], out=frames[..., j + 1, :, :])
+        # every frame's points at once: (..., frames, m, 3), then the points' rows
+        world = self.frame_points @ np.swapaxes(frames[..., :3, :], -1, -2)
+        return world.reshape(lead + (-1, 3))[..., self.point_slot, :]
+
+    def ee_and_capsules(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(end effector (..., 3), capsule starts a (..., n, 3), ends b (..., n, 3)), as `Chain.ee_and_capsules`."""
+        pts, n = self.points_world(qpos), len(self.radius)
+        return pts[..., -1, :], pts[..., :n, :], pts[..., n:2 * n, :]
+
+
+_EYE4 = np.eye(4)
+
+
+def _by_frame(frames: list[int], points: list[np.ndarray], count: int) -> dict[str, np.ndarray]:
+    """The points grouped per frame, zero-padded to the fullest frame, and
+    where each lands in the flattened (frames × m) product."""
+    m = max(frames.count(f) for f in range(count))
+    grouped, slot, used = np.zeros((count, m, 4)), [], [0] * count
+    for f, p in zip(frames, points):
+        grouped[f, used[f]] = p
+        slot.append(f * m + used[f])
+        used[f] += 1
+    return {"frame_points": grouped, "point_slot": np.asarray(slot, np.intp)}

@@ -24,7 +24,7 @@ from armjax.artifacts import Run
 from armjax.config import make_env
 from armjax.envs.base import Env, State
 from armjax.evaluate import make_actor, reach_summary, rollout_episodes
-from armjax.safety import SafetyConfig, filtered_actor
+from armjax.safety import SafetyRules, filtered_actor
 
 HELDOUT_SEED = 7_000_001
 
@@ -104,13 +104,13 @@ def _failures(out: dict[str, np.ndarray], scenes: State | None) -> dict[str, Any
 
 def evaluate_run(
     run: Run, episodes: int = 1000, seed: int = HELDOUT_SEED, deterministic: bool = True,
-    env: Env | None = None, safety: SafetyConfig | None = None,
+    env: Env | None = None, safety: SafetyRules | None = None,
 ) -> dict[str, Any]:
     """A loaded run's policy (`armjax.artifacts.load_run`) on a held-out scene set.
 
     `env`: evaluate in this env instead of the run's own (same observation
     and action sizes), e.g. one with perturbed dynamics. `safety`: a
-    `armjax.safety.SafetyConfig` that every command passes through.
+    `armjax.safety.SafetyRules` that every command passes through.
     """
     env = run.env if env is None else env
 

@@ -1,6 +1,6 @@
 """Deploy a trained run: an ONNX graph of its policy, and the safety filter's effect.
 
-    python -m armjax deploy export runs/foo -o policy.onnx   # writes and verifies the graph
+    python -m armjax deploy export runs/foo [--format onnx|numpy|both]   # writes and verifies policy.onnx/.npz
     python -m armjax deploy safety runs/foo --min-clearance 0 0.01   # held-out scenes, filter off / on
 """
 
@@ -15,35 +15,51 @@ from pathlib import Path
 import numpy as np
 
 from armjax import deploy, safety, scenes
+from armjax.artifacts import Run
 from armjax.cli.runs import load
+
+
+# format -> (suffix, writer)
+EXPORT_FORMATS = {"onnx": (".onnx", deploy.export_onnx), "numpy": (".npz", deploy.export_numpy)}
+
+
+def export(run: Run, output: Path, fmt: str, check_episodes: int) -> int:
+    """Writes the policy in `fmt` (or both) at `output` with each format's suffix,
+    and checks every file on held-out observations; 0 if all agree with JAX."""
+    obs = np.asarray(scenes.scene_set(run.env, check_episodes).obs)
+    ok = True
+    for name in EXPORT_FORMATS if fmt == "both" else (fmt,):
+        suffix, write = EXPORT_FORMATS[name]
+        path = write(run, output.with_suffix(suffix))
+        check = deploy.verify(run, path, obs)
+        print(f"wrote {path} ({path.stat().st_size:,} bytes); {check.line()}")
+        ok &= check.ok
+    return 0 if ok else 1
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m armjax deploy", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
-    e = sub.add_parser("export", help="write the policy as ONNX and check it against JAX")
+    e = sub.add_parser("export", help="write the policy as ONNX and/or NumPy and check each file against JAX")
     e.add_argument("run_dir", type=Path)
-    e.add_argument("-o", "--output", type=Path, default=None, help="default: <run_dir>/policy.onnx")
+    e.add_argument("-o", "--output", type=Path, default=None,
+                   help="default: <run_dir>/policy.onnx and .npz (the suffix follows the format)")
+    e.add_argument("--format", choices=tuple(EXPORT_FORMATS) + ("both",), default="both")
     e.add_argument("--check-episodes", type=int, default=64, help="held-out scenes whose observations check it")
-    s = sub.add_parser("safety", help="held-out scenes with the safety filter off and on")
+    s = sub.add_parser("safety", help="held-out scenes with the safety checker off and on")
     s.add_argument("run_dir", type=Path)
     s.add_argument("--episodes", type=int, default=1000)
-    s.add_argument("--min-clearance", type=float, nargs="+", default=[safety.SafetyConfig.min_clearance],
-                   help="one filter per value (m)")
+    s.add_argument("--min-clearance", type=float, nargs="+", default=[safety.SafetyRules.min_clearance],
+                   help="one checker per value (m); the other rules at their defaults")
     s.add_argument("--json", type=Path, default=None, help="also write the table here")
     args = p.parse_args(argv)
 
     try:
         run = load(args.run_dir)
         if args.command == "export":
-            path = deploy.export_onnx(run, args.output or args.run_dir / "policy.onnx")
-            obs = np.asarray(scenes.scene_set(run.env, args.check_episodes).obs)
-            gap = deploy.onnx_gap(run, path, obs)
-            print(f"wrote {path} ({path.stat().st_size:,} bytes); max |onnx - jax| over "
-                  f"{len(obs)} held-out observations: {gap:.2e}")
-            return 0 if gap < 1e-4 else 1
-        filters = {f"min_clearance={m}": safety.SafetyConfig(min_clearance=m) for m in args.min_clearance}
+            return export(run, args.output or args.run_dir / "policy.onnx", args.format, args.check_episodes)
+        filters = {f"min_clearance={m}": safety.SafetyRules(min_clearance=m) for m in args.min_clearance}
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
