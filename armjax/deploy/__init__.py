@@ -3,14 +3,20 @@
     python -m armjax deploy export runs/foo -o policy.onnx   # writes and verifies the graph
     python -m armjax deploy safety runs/foo --min-clearance 0 0.01   # held-out scenes, filter off / on
 
-One module per part: `export` (ONNX graphs), `robot` (the driver protocol,
+One module per part: `export` (the policy as one op list, written as ONNX
+and as NumPy, checked against JAX), `numpy_policy` (that op list's NumPy
+interpreter and the robot side's runtimes; NumPy and the stdlib only), `robot` (the driver protocol,
 the simulated arm, a log replayer), `shaping` (policy targets to servo setpoints).
 """
 
-from armjax.deploy.export import EXPORTABLE_SPACES, export_onnx, onnx_gap, onnx_model
+from armjax.deploy.export import (EXPORTABLE_SPACES, Check, export_numpy, export_onnx, exported_success, onnx_gap,
+                                  onnx_model, policy_program, verify)
+from armjax.deploy.numpy_policy import NumpyPolicy, OnnxPolicy, load_policy
 from armjax.deploy.robot import JointState, LogReplayer, Mismatch, RobotFault, RobotInterface, SimRobot, Trace
 from armjax.deploy.shaping import ExponentialFilter, NoShaping, RuckigShaper, ShapingConfig, make_shaper
 
 __all__ = ["EXPORTABLE_SPACES", "export_onnx", "onnx_gap", "onnx_model",
+           "Check", "NumpyPolicy", "OnnxPolicy", "export_numpy", "exported_success", "load_policy", "policy_program",
+           "verify",
            "JointState", "LogReplayer", "Mismatch", "RobotFault", "RobotInterface", "SimRobot", "Trace",
            "ExponentialFilter", "NoShaping", "RuckigShaper", "ShapingConfig", "make_shaper"]
