@@ -297,8 +297,13 @@ class OnnxPolicy:
         binding.bind_output(OUTPUT, "cpu", 0, np.float32, list(y.shape), y.ctypes.data)
         self._buffers = (x, y)  # the bound memory: kept alive with the session
         self._x, self._y = x[0], y[0]
-        # the C session's own call: the Python wrapper's checks cost more than the small graph
-        self._run = functools.partial(self._session._sess.run_with_iobinding, binding._iobinding, ort.RunOptions())
+        # the C session's own call where this onnxruntime has it: the Python
+        # wrapper's checks cost more than the small graph
+        c_session, c_binding = getattr(self._session, "_sess", None), getattr(binding, "_iobinding", None)
+        if c_session is not None and c_binding is not None:
+            self._run = functools.partial(c_session.run_with_iobinding, c_binding, ort.RunOptions())
+        else:
+            self._run = functools.partial(self._session.run_with_iobinding, binding)
         self._names = [OUTPUT]
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
