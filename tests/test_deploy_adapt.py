@@ -173,7 +173,7 @@ def test_adapt_end_to_end(tmp_path):
 
     train(compose(["env=arm_reach", "total_env_steps=4e4", f"runs_dir={tmp_path}", "run_name=base",
                    "eval_episodes=0", "progress=false", "compile_cache=null"]))
-    config = adapt.AdaptConfig(record_episodes=4, steps_fraction=0.5, eval_episodes=16, run_name="ft",
+    config = adapt.AdaptConfig(record_episodes=4, steps=4e4, eval_episodes=16, run_name="ft",
                                extra=("progress=false", "compile_cache=null"))
     doc = adapt.adapt(tmp_path / "base", Mismatch(mass_scale=1.3, latency=2), config)
     assert doc["estimate"]["latency"] == 2

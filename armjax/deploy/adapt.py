@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from armjax import runner, scenes
+from armjax import geometry, runner, scenes
 from armjax.artifacts import Run, load_run, read_config
 from armjax.config import compose
 from armjax.deploy.robot import Mismatch, SimRobot, Trace, apply_mismatch, servo_substeps, whole_ratio
@@ -99,23 +99,33 @@ def _observed(env: Env, state: State, qpos: jax.Array, qvel: jax.Array, ctrl: ja
     return state.replace(physics=phys, obs=obs, info=info)
 
 
-def _ended(env: Env, state: State, success_radius: float, touch: bool) -> jax.Array:
-    """The env's own end of an episode: a collision, or a touch of the target."""
-    q, info = state.physics.qpos, state.info
-    hit = (env.collision_margin(q, info.get("obstacles")) < 0) | (env.self_clearance(q) < 0)
-    reached = jnp.linalg.norm(env.chain.ee_pos(q) - info["target"]) < success_radius
+def _ended(env: Env, qpos: jax.Array, info: dict, success_radius: float, touch: bool) -> jax.Array:
+    """The env's own end of an episode at the true `qpos`: a collision, or a touch of the target."""
+    hit = (env.collision_margin(qpos, info.get("obstacles")) < 0) | (env.self_clearance(qpos) < 0)
+    reached = jnp.linalg.norm(env.chain.ee_pos(qpos) - info["target"]) < success_radius
     return hit | (reached & touch)
+
+
+def _target(env: Env, ctrl: jax.Array, action: jax.Array, guard: float | None) -> jax.Array:
+    """The joint targets the env's step would apply: the action's increment,
+    held where the self-collision guard (`env.self_guard`) holds it."""
+    new = env.commanded(ctrl, action)
+    if guard is None:
+        return new
+    keep = geometry.keeps_clear(env.self_clearance(new), env.self_clearance(ctrl), guard)
+    return jnp.where(keep, new, ctrl)
 
 
 def record(run: Run, mismatch: Mismatch, episodes: int = 32, seed: int = RECORD_SEED) -> list[Trace]:
     """The run's deterministic policy on `SimRobot` with `mismatch`, one
-    servo-rate `Trace` per episode; an episode ends as the env would end it."""
+    servo-rate `Trace` per episode; an episode ends as the env would end it
+    (judged on the simulated arm's true state, not its noisy readings)."""
     env, cfg = run.env, run.config["env"]
     robot = SimRobot(env.model, mismatch, ctrl_dt=float(cfg["ctrl_dt"]), realtime=False, seed=seed)
     act = jax.jit(lambda s: run.trainer.act(run.params, run.obs_stats, s.obs[None], None, s)[0])
-    command = jax.jit(env.commanded)
+    command = jax.jit(lambda c, a: _target(env, c, a, cfg.get("self_guard")))
     observe = jax.jit(lambda s, q, v, c, a: _observed(env, s, q, v, c, a))
-    ended = jax.jit(lambda s: _ended(env, s, float(cfg["success_radius"]), cfg["success_mode"] == "touch"))
+    ended = jax.jit(lambda q, info: _ended(env, q, info, float(cfg["success_radius"]), cfg["success_mode"] == "touch"))
     starts = scenes.scene_set(env, episodes, seed)
     traces = []
     for e in range(episodes):
@@ -128,7 +138,7 @@ def record(run: Run, mismatch: Mismatch, episodes: int = 32, seed: int = RECORD_
                 robot.command(np.asarray(target, np.float64))
             r = robot.read()
             state = observe(state, jnp.asarray(r.qpos, jnp.float32), jnp.asarray(r.qvel, jnp.float32), target, action)
-            if bool(ended(state)):
+            if bool(ended(jnp.asarray(robot.true_state().qpos, jnp.float32), state.info)):
                 break
         traces.append(robot.trace())
     return traces
@@ -193,6 +203,7 @@ class Resimulation:
         x0[:, self.qpos_at: self.qpos_at + model.nq] = w.qpos0
         x0[:, self.qpos_at + model.nq: self.qpos_at + model.nq + model.nv] = w.qvel0
         self.x0 = x0
+        # one MjData per rollout thread: the 2-core machines this runs on
         self._data = [mujoco.MjData(model) for _ in range(2)]
 
     def _model(self, m: Mismatch) -> mujoco.MjModel:
@@ -233,6 +244,8 @@ def _fit_scales(sim: Resimulation, fit: Sequence[str], latency: int, iterations:
     """Levenberg-Marquardt over the log scales at one latency: (log scales, mean squared error)."""
     theta, lam, eps = np.zeros(len(fit)), 1e-2, 1e-3
     lo, hi = np.log(SCALE_BOUNDS)
+    if not fit:
+        return theta, float(np.mean(sim.errors([_candidate(theta, fit, latency)])[0] ** 2))
     for _ in range(iterations):
         probes = [theta] + [theta + eps * e for e in np.eye(len(fit))]
         err = sim.errors([_candidate(t, fit, latency) for t in probes])
@@ -421,14 +434,27 @@ class AdaptConfig:
     record_episodes: int = 32
     max_latency: int = 3
     fit: tuple[str, ...] = DEFAULT_FIT
-    # of the run's own total_env_steps: the policy already solves the task,
-    # fine-tuning only moves it to the identified arm
-    steps_fraction: float = 1 / 3
+    steps: float | None = None  # fine-tune env steps; None: `finetune_steps` of the run's
     spread: float = 0.1
     latency_spread: int = 0
+    # the learning rate falls to zero over the fine-tune, so the policy
+    # settles on the new arm by its end instead of still moving at full rate
+    anneal_lr: bool = True
     eval_episodes: int = 1000
     run_name: str | None = None
     extra: tuple[str, ...] = ()
+
+
+# a fine-tune's first updates (the critic still values the trained arm) cost
+# success that takes ~200 PPO iterations to win back, twice a short run's
+# (arm_reach) length; capped to keep a long run's fine-tune to CPU minutes
+# (10M steps: arm_reach_obstacles' rate on 2 cores, about 75 s)
+FINETUNE_RUN_FRACTION, FINETUNE_MAX_STEPS = 2.0, 10e6
+
+
+def finetune_steps(run_steps: float) -> float:
+    """The default fine-tune length for a run trained `run_steps` env steps."""
+    return min(FINETUNE_RUN_FRACTION * float(run_steps), FINETUNE_MAX_STEPS)
 
 
 def adapt(run_dir: Path, mismatch: Mismatch, config: AdaptConfig = AdaptConfig()) -> dict[str, Any]:
@@ -441,10 +467,10 @@ def adapt(run_dir: Path, mismatch: Mismatch, config: AdaptConfig = AdaptConfig()
                                   max_latency=config.max_latency, fit=config.fit)
     print(f"recorded {len(traces)} episodes ({sum(len(t.stamp) for t in traces):,} servo ticks) on {describe(mismatch)}")
     print(f"identified {describe(estimate)} (residual {residual:.2e})")
-    steps = float(run.config["total_env_steps"]) * config.steps_fraction
+    steps = config.steps or finetune_steps(run.config["total_env_steps"])
     overrides = finetune_overrides(run_dir, estimate, steps=steps, fit=config.fit, spread=config.spread,
                                    latency_spread=config.latency_spread, run_name=config.run_name,
-                                   extra=config.extra)
+                                   extra=(f"ppo.anneal_lr={_hydra_value(config.anneal_lr)}", *config.extra))
     print("fine-tune: " + shlex.join(["python", "train.py", *overrides]))
     new_dir = finetune(compose(overrides))
     rows = evaluate({"before": run, "after": load_run(new_dir)}, mismatch, config.eval_episodes)
@@ -479,8 +505,11 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--record-episodes", type=int, default=d.record_episodes)
     p.add_argument("--max-latency", type=int, default=d.max_latency, help="policy steps searched")
     p.add_argument("--fit", nargs="+", default=list(d.fit), choices=SCALES, help="scales identified")
-    p.add_argument("--steps-fraction", type=float, default=d.steps_fraction,
-                   help="fine-tune length, as a fraction of the run's total_env_steps")
+    p.add_argument("--steps", type=float, default=d.steps,
+                   help=f"fine-tune env steps (default: {FINETUNE_RUN_FRACTION:g}x the run's, at most "
+                        f"{FINETUNE_MAX_STEPS:.3g})")
+    p.add_argument("--no-anneal-lr", dest="anneal_lr", action="store_false",
+                   help="keep the run's learning rate schedule (default: annealed to zero)")
     p.add_argument("--spread", type=float, default=d.spread, help="scales drawn in estimate x [1-s, 1+s]")
     p.add_argument("--latency-spread", type=int, default=d.latency_spread, help="delay drawn in [L-k, L+k]")
     p.add_argument("--episodes", type=int, default=d.eval_episodes, help="held-out scenes per cell")
@@ -499,7 +528,7 @@ def adapt_cli(argv: Sequence[str] | None = None) -> int:
 def run_cli(args: argparse.Namespace) -> int:
     """Runs parsed `add_arguments` arguments; one error line for bad input."""
     config = AdaptConfig(record_episodes=args.record_episodes, max_latency=args.max_latency, fit=tuple(args.fit),
-                         steps_fraction=args.steps_fraction, spread=args.spread,
+                         steps=args.steps, spread=args.spread, anneal_lr=args.anneal_lr,
                          latency_spread=args.latency_spread, eval_episodes=args.episodes,
                          run_name=args.run_name, extra=tuple(args.set))
     try:
