@@ -10,29 +10,25 @@ import numpy as np
 import pytest
 
 from armjax import scenes
+from armjax.safety import RULES, Verdict
 from armjax.deploy.controller import Controller, ControllerConfig
 from armjax.deploy.observe import Scene, TaskModel, scenes_from_states
 from armjax.deploy.robot import SimRobot
 from armjax.deploy.shaping import NoShaping
 
 
-@dataclasses.dataclass(frozen=True)
-class Verdict:
-    fired: bool
-    first: str = ""
-    action: str = ""
-
-
 class PassChecker:
     """Lets every command through: the controller's own handling under test."""
 
     def check(self, qpos, qvel, prev_target, target, obstacles):
-        return target, Verdict(False)
+        return target, Verdict(0, -1)
 
 
 class TrippingChecker:
+    """Fires its jump rule on every command, and holds."""
+
     def check(self, qpos, qvel, prev_target, target, obstacles):
-        return prev_target, Verdict(True, "jump", "hold")
+        return prev_target, Verdict(1 << RULES.index("jump"), RULES.index("jump"))
 
 
 class GoalPolicy:
@@ -138,11 +134,11 @@ def test_inference_overrun_holds_the_last_safe_command(reach_env, open_scenes):
         def __call__(self, obs):
             Slow.calls += 1
             if Slow.calls == 3:
-                time.sleep(0.005)
+                time.sleep(0.1)
             return super().__call__(obs)
 
     task_env = reach_env
-    ctl, robot, task, _ = _controller(task_env)
+    ctl, robot, task, _ = _controller(task_env, inference_budget=0.05)  # far above a loaded machine's stalls
     policy = Slow(task, task_env)
     ctl.policy = policy
     ep = _play(ctl, robot, open_scenes[0], policy)
@@ -174,6 +170,8 @@ def test_nonfinite_or_repeated_trips_stop_then_retreat_home(reach_env, open_scen
     ep = _play(ctl, robot, open_scenes[0], policy)
     kinds = [e.kind for e in ep.events]
     assert ep.outcome == "retreated" and fault in kinds and "retreat" in kinds and len(home_calls) == 1
+    if fault == "checker_trips":
+        assert kinds.count("safety:jump") == 3
     np.testing.assert_allclose(robot.true_state().qpos, task_home, atol=0.05)
 
 

@@ -136,7 +136,8 @@ def test_a_reintroduced_cycle_is_caught(tmp_path):
     safety = copy / "safety.py"
     safety.write_text(safety.read_text() + "\nfrom armjax import scenes  # noqa\n")
     graph = import_graph(copy)
-    assert ["armjax.safety", "armjax.scenes", "armjax.safety"] in cycles(graph)
+    # the cycle, from whichever of its modules the search meets first
+    assert any(set(c) == {"armjax.safety", "armjax.scenes"} and len(c) == 3 for c in cycles(graph))
     assert "armjax.safety imports armjax.scenes, a higher layer" in violations(graph)
 
 

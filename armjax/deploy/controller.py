@@ -41,6 +41,9 @@ class ControllerConfig:
     inference_budget: float = 0.001  # s: an inference slower than this is an overrun
     stale_ticks: int = 5  # servo ticks without a new reading before it counts as stale
     trips_to_stop: int = 5  # policy steps in a row with the checker firing before a stop
+    # the rules whose firing counts as a trip (None: every rule); a clamp onto
+    # a joint's range, say, corrects a command without distrusting the policy
+    trip_rules: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         for name in ("servo_dt", "inference_budget"):
@@ -223,7 +226,6 @@ class Controller:
                 events.append(Event(self._since(), "retreat", "no clear path home: holding"))
                 return "stopped"
             events.append(Event(self._since(), "retreat", f"{len(path)} steps home"))
-            self.shaper.reset(reading.qpos)
             for target in path:
                 self.shaper.set_target(np.asarray(target))
                 for _ in range(self.ticks):
@@ -270,15 +272,28 @@ class Controller:
 
     def _checked(self, reading: JointState, cycle: _Cycle, target: np.ndarray, events: list[Event]) -> None:
         """The checker on `target`; its safe targets become the cycle's, and N trips in a row a fault."""
-        safe, verdict = self.checker.check(reading.qpos, reading.qvel, cycle.target, target, self.task.obstacles)
-        if verdict.fired:
+        qpos, qvel = self._commanded_state(reading)
+        safe, verdict = self.checker.check(qpos, qvel, cycle.target, target, self.task.obstacles)
+        fired = verdict.names() if verdict.fired else ()
+        if fired:
+            events.append(Event(self._since(), f"safety:{fired[0]}", ",".join(fired)))
+        trip_rules = self.config.trip_rules
+        if any(trip_rules is None or rule in trip_rules for rule in fired):
             cycle.trips += 1
-            events.append(Event(self._since(), f"safety:{verdict.first}", f"{verdict.action}"))
             if cycle.trips >= self.config.trips_to_stop:
                 raise _Fault("checker_trips", f"the checker fired {cycle.trips} policy steps in a row", retreat=True)
         else:
             cycle.trips = 0
         cycle.target = np.asarray(safe, np.float64)
+
+    def _commanded_state(self, reading: JointState) -> tuple[np.ndarray, np.ndarray]:
+        """Where the arm is being driven: a shaper with a state of its own (Ruckig)
+        leads the servo along a trajectory within the arm's limits, and the
+        checker judges the next target from there; else the reading."""
+        state = getattr(self.shaper, "state", None)
+        if state is None:
+            return reading.qpos, reading.qvel
+        return state[0], state[1]
 
     def _servo_tick(self, cycle: _Cycle) -> None:
         now = time.perf_counter

@@ -100,6 +100,7 @@ class Scene:
     target: np.ndarray  # (3,) the Cartesian target, m
     obstacles: dict[str, np.ndarray] | None = None  # as the env's info["obstacles"]
     goal_qpos: np.ndarray | None = None  # the planner's goal, where known
+    index: int = 0  # its place in a scene set: the planner draws its IK seeds by it, as for the whole set
 
 
 def scenes_from_states(states: State) -> list[Scene]:
@@ -109,7 +110,7 @@ def scenes_from_states(states: State) -> list[Scene]:
     obstacles = states.info.get("obstacles")
     obstacles = None if obstacles is None else {k: np.asarray(v) for k, v in obstacles.items()}
     return [Scene(host["start"][i], host["target"][i],
-                  None if obstacles is None else {k: v[i] for k, v in obstacles.items()}, host["goal"][i])
+                  None if obstacles is None else {k: v[i] for k, v in obstacles.items()}, host["goal"][i], i)
             for i in range(len(host["start"]))]
 
 

@@ -1,0 +1,160 @@
+"""Deployment on a simulated arm: the robot-side loop's figures.
+
+    python benchmarks/deploy.py --run runs/<arm_reach_obstacles> [--track runs/<arm_track>] \\
+        [--episodes 1000] [--realtime-steps 10000]
+
+Three sections, each on the same held-out scenes the compiled evaluation plays:
+
+* parity: the compiled evaluation (`armjax.scenes.evaluate_run`; for a
+  tracking policy `armjax.planning.stack.run`, the whole stack) against the
+  `Controller` (exported policy, NumPy task model, safety checker, no
+  shaping) run as fast as it goes: success, collisions, and the collisions
+  the controller has that the compiled evaluation does not;
+* shaping: the controller with none / ruckig / exponential shaping: success,
+  and the peak acceleration and jerk of the commanded setpoints and of the
+  measured joint motion;
+* realtime: the controller paced to the wall clock at 50 Hz policy / 500 Hz
+  servo for `--realtime-steps` policy steps (reach policy, and the stack):
+  latency per stage (p50, p99, max) and deadline misses.
+
+Writes `benchmarks/results/deploy-<machine>.json`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from armjax import envs, scenes
+from armjax.artifacts import load_run
+from armjax.deploy import rehearse
+from armjax.deploy.controller import ControllerConfig
+from armjax.deploy.shaping import ShapingConfig
+from armjax.evaluate import make_actor, rollout_episodes
+from armjax.planning import stack
+from armjax.planning.bank import plan_bank
+from benchmarks.common import print_table, write_results
+
+
+def _peaks(trace, dt: float) -> dict[str, float]:
+    """Peak |acceleration| and |jerk| (any joint) of the commanded and the measured motion."""
+    out = {}
+    for name, q in (("commanded", trace.command), ("measured", trace.qpos)):
+        if len(q) < 4:
+            continue
+        acc = np.diff(q, 2, axis=0) / dt ** 2
+        out[f"peak_acc_{name}"] = float(np.abs(acc).max())
+        out[f"peak_jerk_{name}"] = float(np.abs(np.diff(acc, axis=0)).max() / dt)
+    return out
+
+
+def _play_all(r: rehearse.Rehearsal, scene_list: list, peaks: bool = False) -> tuple[list, dict]:
+    """Every scene through the controller; (episodes, the largest peaks over them)."""
+    episodes, worst = [], {}
+    for scene in scene_list:
+        episodes.append(rehearse.play(r, scene))
+        if peaks:
+            for k, v in _peaks(r.robot.trace(), r.controller.config.servo_dt).items():
+                worst[k] = max(worst.get(k, 0.0), v)
+    return episodes, worst
+
+
+def _compiled(run, episodes: int, track: bool) -> dict[str, np.ndarray]:
+    """The compiled evaluation's per-scene success and collision: the run's
+    held-out scenes, or for a tracker the stack's (`planning.stack.run`'s steps)."""
+    act = make_actor(run.trainer, run.params, run.obs_stats, True)
+    key = jax.random.PRNGKey(scenes.HELDOUT_SEED + 1)
+    if not track:
+        states = scenes.scene_set(run.env, episodes)
+        out = jax.jit(lambda s, k: scenes.play(run.env, act, s, k))(states, key)
+    else:
+        plain = envs.make(stack.HELD_OUT_TASK, physics=run.env.config.physics)
+        bank, _ = plan_bank(plain, stack.held_out(plain, episodes, False))
+        env, states = stack.tracking_states(run.env, bank, Path(run.directory))
+        out = jax.jit(lambda s, k: rollout_episodes(env, act, k, episodes, states=s)[0])(states, key)
+    return {k: np.asarray(out[k]) > 0 for k in ("success", "collision")}
+
+
+def parity(run, episodes: int, track: bool, directory: Path) -> dict:
+    """Compiled evaluation against the controller, no shaping, on the same scenes."""
+    config = rehearse.DeployConfig(shaping=ShapingConfig(kind="none"),
+                                   controller=ControllerConfig(realtime=False))
+    r = rehearse.build(run, config, directory)
+    compiled = _compiled(run, episodes, track)
+    played, _ = _play_all(r, rehearse.held_out_scenes(r.scene_env, episodes))
+    doc = rehearse.report(r, played, 0.0)
+    collided = np.asarray([e.outcome == "collision" for e in played])
+    return {"section": "parity", "policy": "stack" if track else "reach", "episodes": episodes,
+            "compiled_success": float(compiled["success"].mean()),
+            "compiled_collision": float(compiled["collision"].mean()),
+            "controller_success": doc["success_rate"], "controller_collision": doc["collision_rate"],
+            "new_collisions": int((collided & ~compiled["collision"]).sum()),
+            "same_outcome": float(np.mean([(e.outcome == "success") == s for e, s in zip(played, compiled["success"])])),
+            "controller_outcomes": doc["outcomes"], "events": doc["events"]}
+
+
+def shaping(run, episodes: int, track: bool, directory: Path) -> list[dict]:
+    rows = []
+    for kind in ("none", "ruckig", "exponential"):
+        config = rehearse.DeployConfig(shaping=ShapingConfig(kind=kind), controller=ControllerConfig(realtime=False))
+        r = rehearse.build(run, config, directory)
+        played, worst = _play_all(r, rehearse.held_out_scenes(r.scene_env, episodes), peaks=True)
+        doc = rehearse.report(r, played, 0.0)
+        rows.append({"section": "shaping", "policy": "stack" if track else "reach", "shaping": kind,
+                     "episodes": episodes, "success": doc["success_rate"], "collision": doc["collision_rate"],
+                     **worst})
+    base = rows[0]
+    for row in rows:
+        row["jerk_reduction_measured"] = base["peak_jerk_measured"] / max(row["peak_jerk_measured"], 1e-12)
+    return rows
+
+
+def realtime(run, steps: int, track: bool, directory: Path) -> dict:
+    """The controller at the wall clock's pace until `steps` policy steps have run."""
+    r = rehearse.build(run, rehearse.DeployConfig(), directory)
+    scene_list = rehearse.held_out_scenes(r.scene_env, 1000)
+    played, i = [], 0
+    while r.controller.timing.cycles["policy"] < steps:
+        played.append(rehearse.play(r, scene_list[i % len(scene_list)]))
+        i += 1
+    doc = rehearse.report(r, played, 0.0)
+    rehearse.print_report(doc)
+    return {"section": "realtime", "policy": "stack" if track else "reach", "policy_steps": doc["policy_steps"],
+            "servo_ticks": doc["servo_ticks"], "deadline_misses": doc["deadline_misses"],
+            "episodes": doc["episodes"], "success": doc["success_rate"], "latency": doc["latency"],
+            "events": doc["events"]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", type=Path, required=True, help="a reach policy's run directory")
+    p.add_argument("--track", type=Path, default=None, help="an arm_track run directory: the stack too")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--realtime-steps", type=int, default=10_000)
+    p.add_argument("--sections", nargs="+", default=["parity", "shaping", "realtime"],
+                   choices=["parity", "shaping", "realtime"])
+    p.add_argument("--tag", default=None)
+    args = p.parse_args(argv)
+    rows = []
+    for path, track in ((args.run, False), (args.track, True)):
+        if path is None:
+            continue
+        run, directory = load_run(path), Path(path) / "deploy"
+        if "parity" in args.sections:
+            rows.append(parity(run, args.episodes, track, directory))
+        if "shaping" in args.sections:
+            rows += shaping(run, args.episodes, track, directory)
+        if "realtime" in args.sections:
+            rows.append(realtime(run, args.realtime_steps, track, directory))
+    print_table([{k: v for k, v in row.items() if not isinstance(v, (list, dict))} for row in rows])
+    write_results("deploy", rows, {k: str(v) for k, v in vars(args).items()}, tag=args.tag)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
