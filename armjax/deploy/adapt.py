@@ -164,7 +164,8 @@ def servo_period(traces: Sequence[Trace]) -> float:
         raise ValueError("the traces hold fewer than two readings each: nothing to identify from")
     dt = float(np.median(steps))
     if not (dt > 0 and np.allclose(steps, dt, rtol=1e-3, atol=1e-9)):
-        raise ValueError(f"trace stamps are not evenly spaced (median tick {dt} s): identification needs one servo rate")
+        raise ValueError(f"trace stamps are not evenly spaced (median tick {dt} s): "
+                         "identification needs one servo rate")
     return dt
 
 
@@ -465,7 +466,8 @@ def adapt(run_dir: Path, mismatch: Mismatch, config: AdaptConfig = AdaptConfig()
     traces = record(run, mismatch, config.record_episodes)
     estimate, residual = identify(traces, run.env.model, ctrl_dt=float(run.config["env"]["ctrl_dt"]),
                                   max_latency=config.max_latency, fit=config.fit)
-    print(f"recorded {len(traces)} episodes ({sum(len(t.stamp) for t in traces):,} servo ticks) on {describe(mismatch)}")
+    ticks = sum(len(t.stamp) for t in traces)
+    print(f"recorded {len(traces)} episodes ({ticks:,} servo ticks) on {describe(mismatch)}")
     print(f"identified {describe(estimate)} (residual {residual:.2e})")
     steps = config.steps or finetune_steps(run.config["total_env_steps"])
     overrides = finetune_overrides(run_dir, estimate, steps=steps, fit=config.fit, spread=config.spread,
