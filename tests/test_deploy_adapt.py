@@ -90,6 +90,23 @@ def test_identification_from_simrobot_traces(env):
     assert est.latency == 2 and est.mass_scale == pytest.approx(1.25, rel=0.05)
 
 
+def test_an_episode_is_recorded_at_the_servo_rate(env):
+    """`record`'s loop: each policy step's targets (the task's command) sent
+    for a policy period of servo ticks, the readings logged beside them."""
+    from armjax.deploy.observe import TaskModel, scenes_from_states
+    from armjax.deploy.robot import SimRobot
+    from armjax.scenes import scene_set
+
+    robot = SimRobot(env.model, Mismatch(latency=1), realtime=False)
+    scene = scenes_from_states(scene_set(env, 1, 5))[0]
+    trace = adapt._episode(robot, TaskModel(env), lambda obs: np.full(6, 0.3), scene, 4)
+    k = robot.ticks_per_step
+    assert trace.command.shape == (4 * k, 6) and np.allclose(np.diff(trace.stamp), SERVO_DT)
+    first = np.clip(scene.start[:6] + 0.3 * np.asarray(env.step_size), env.joint_low, env.joint_high)
+    np.testing.assert_allclose(trace.command[:k], np.broadcast_to(first, (k, 6)), atol=1e-6)
+    np.testing.assert_allclose(trace.qpos[0], scene.start[:6], atol=1e-6)
+
+
 def test_identification_rejects_unusable_traces(env):
     short = Trace(np.arange(5) * SERVO_DT, np.zeros((5, 6)), np.zeros((5, 6)), np.zeros((5, 6)))
     with pytest.raises(ValueError, match="too short"):

@@ -4,8 +4,8 @@ mismatch, fine-tune around it, and compare before and after.
     python -m armjax deploy adapt runs/foo --mismatch mass_scale=1.3,latency=2
 
 1. `record`: the run's deterministic policy drives `SimRobot` (MuJoCo C at the
-   servo rate, the mismatch applied) in closed loop; each episode's servo-rate
-   `Trace` is kept.
+   servo rate, the mismatch applied) in closed loop, observing through the
+   robot side's `TaskModel`; each episode's servo-rate `Trace` is kept.
 2. `identify`: from logged states, MuJoCo C re-simulates short windows under
    the logged commands with candidate parameters; latency (whole policy
    steps) is searched, the continuous scales are fitted by Levenberg-Marquardt
@@ -27,7 +27,7 @@ import math
 import shlex
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -35,12 +35,11 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from armjax import geometry, runner, scenes
+from armjax import runner, scenes
 from armjax.artifacts import Run, load_run, read_config
 from armjax.config import compose
+from armjax.deploy.observe import Scene, TaskModel, scenes_from_states
 from armjax.deploy.robot import Mismatch, SimRobot, Trace, apply_mismatch, servo_substeps, whole_ratio
-from armjax.envs import robust
-from armjax.envs.base import Env, PhysicsState, State
 
 MISMATCH_KEYS = tuple(f.name for f in dataclasses.fields(Mismatch))
 SCALES = ("mass_scale", "damping_scale", "armature_scale", "gain_scale")
@@ -84,64 +83,40 @@ def describe(m: Mismatch) -> str:
 
 
 # ----------------------------------------------------------------- recording
-def _observed(env: Env, state: State, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array,
-              action: jax.Array) -> State:
-    """`state` advanced to a robot reading: the observation the env's step
-    would build from it (the reading carries the sensor noise, so the env
-    adds none)."""
-    info = {**state.info, "prev_action": action, "step": state.info["step"] + 1}
-    phys = PhysicsState(qpos=qpos, qvel=qvel, ctrl=ctrl)
-    # the env exposes no observation of an external state; its step's own
-    # function keeps the recording's observations exactly the policy's
-    obs, _ = env._observe(phys, info)
-    if "obs_history" in info:
-        obs, info["obs_history"] = robust.push_history(info["obs_history"], obs)
-    return state.replace(physics=phys, obs=obs, info=info)
-
-
-def _ended(env: Env, qpos: jax.Array, info: dict, success_radius: float, touch: bool) -> jax.Array:
-    """The env's own end of an episode at the true `qpos`: a collision, or a touch of the target."""
-    hit = (env.collision_margin(qpos, info.get("obstacles")) < 0) | (env.self_clearance(qpos) < 0)
-    reached = jnp.linalg.norm(env.chain.ee_pos(qpos) - info["target"]) < success_radius
-    return hit | (reached & touch)
-
-
-def _target(env: Env, ctrl: jax.Array, action: jax.Array, guard: float | None) -> jax.Array:
-    """The joint targets the env's step would apply: the action's increment,
-    held where the self-collision guard (`env.self_guard`) holds it."""
-    new = env.commanded(ctrl, action)
-    if guard is None:
-        return new
-    keep = geometry.keeps_clear(env.self_clearance(new), env.self_clearance(ctrl), guard)
-    return jnp.where(keep, new, ctrl)
+def _episode(robot: SimRobot, task: TaskModel, policy: Callable[[np.ndarray], np.ndarray], scene: Scene,
+             episode_length: int) -> Trace | None:
+    """One scene played by `policy` on `robot` as the deployed loop plays it
+    (observation, command and outcome from `task`, the env's twin); its trace,
+    or None if the task refuses the scene. The episode ends as the env ends
+    it, judged on the simulated arm's true state, not its noisy readings."""
+    if task.start(scene) is not None:
+        return None
+    start = np.asarray(scene.start, np.float64)
+    robot.reset(start)
+    ctrl, action = start[: robot.nu].copy(), np.zeros(robot.nu)
+    for step in range(episode_length):
+        r = robot.read()
+        action = policy(task.observe(r.qpos, r.qvel, ctrl, action, step))
+        ctrl = task.command(ctrl, action, step)
+        for _ in range(robot.ticks_per_step):
+            robot.command(ctrl)
+        _, world, own, success = task.judge(robot.true_state().qpos, step + 1)
+        if success or world < 0 or own < 0:
+            break
+    return robot.trace()
 
 
 def record(run: Run, mismatch: Mismatch, episodes: int = 32, seed: int = RECORD_SEED) -> list[Trace]:
-    """The run's deterministic policy on `SimRobot` with `mismatch`, one
-    servo-rate `Trace` per episode; an episode ends as the env would end it
-    (judged on the simulated arm's true state, not its noisy readings)."""
-    env, cfg = run.env, run.config["env"]
-    robot = SimRobot(env.model, mismatch, ctrl_dt=float(cfg["ctrl_dt"]), realtime=False, seed=seed)
-    act = jax.jit(lambda s: run.trainer.act(run.params, run.obs_stats, s.obs[None], None, s)[0])
-    command = jax.jit(lambda c, a: _target(env, c, a, cfg.get("self_guard")))
-    observe = jax.jit(lambda s, q, v, c, a: _observed(env, s, q, v, c, a))
-    ended = jax.jit(lambda q, info: _ended(env, q, info, float(cfg["success_radius"]), cfg["success_mode"] == "touch"))
-    starts = scenes.scene_set(env, episodes, seed)
-    traces = []
-    for e in range(episodes):
-        state = jax.tree.map(lambda x: x[e], starts)
-        robot.reset(np.asarray(state.physics.qpos, np.float64))
-        for _ in range(env.episode_length):
-            action = act(state)
-            target = command(state.physics.ctrl, action)
-            for _ in range(robot.ticks_per_step):
-                robot.command(np.asarray(target, np.float64))
-            r = robot.read()
-            state = observe(state, jnp.asarray(r.qpos, jnp.float32), jnp.asarray(r.qvel, jnp.float32), target, action)
-            if bool(ended(jnp.asarray(robot.true_state().qpos, jnp.float32), state.info)):
-                break
-        traces.append(robot.trace())
-    return traces
+    """The run's deterministic policy on `SimRobot` with `mismatch`: one
+    servo-rate `Trace` per scene of a scene set drawn from `seed`."""
+    env = run.env
+    robot = SimRobot(env.model, mismatch, ctrl_dt=float(run.config["env"]["ctrl_dt"]), realtime=False, seed=seed)
+    act = jax.jit(lambda obs: run.trainer.act(run.params, run.obs_stats, obs[None])[0])
+    policy = lambda obs: np.asarray(act(jnp.asarray(obs)), np.float64)  # noqa: E731
+    task = TaskModel(env)
+    played = (_episode(robot, task, policy, s, env.episode_length)
+              for s in scenes_from_states(scenes.scene_set(env, episodes, seed)))
+    return [t for t in played if t is not None]
 
 
 # ------------------------------------------------------------ identification
