@@ -204,15 +204,27 @@ def test_evaluate_plays_both_modes_as_their_own_rollouts_would(reference_run):
 
 @pytest.mark.slow
 @SHARES_REFERENCE
-def test_deploy_cli_exports_a_checked_onnx_policy_and_compares_the_filter(reference_run, tmp_path, capsys):
+def test_deploy_cli_exports_rehearses_and_compares_the_checker(reference_run, tmp_path, capsys):
     from armjax.cli import deploy
 
     run_dir = reference_run[0] / "full"
     assert deploy.main(["export", str(run_dir), "-o", str(tmp_path / "p.onnx"), "--check-episodes", "16"]) == 0
-    assert "max |onnx - jax| over 16 held-out observations" in capsys.readouterr().out
+    assert capsys.readouterr().out.count("max |exported - jax| over 16 observations") == 2  # onnx and numpy
     table = tmp_path / "safety.json"
     assert deploy.main(["safety", str(run_dir), "--episodes", "8", "--json", str(table)]) == 0
     doc = json.loads(table.read_text())
     assert [r["filter"] for r in doc["rows"]] == ["off", "min_clearance=0.01"] and doc["scenes"]["off"]["episodes"] == 8
     assert deploy.main(["export", str(tmp_path / "nope")]) == 2
     assert "not a run directory" in capsys.readouterr().err
+    log, report = tmp_path / "cycles.jsonl", tmp_path / "run.json"
+    assert deploy.main(["run", str(run_dir), "--fast", "--episodes", "2", "--runtime", "numpy", "--mismatch",
+                        "mass_scale=1.3,latency=1", "--log", str(log), "--json", str(report)]) == 0
+    out = capsys.readouterr().out
+    assert "(mass_scale=1.3,latency=1), numpy, shaping ruckig" in out and "p99 us" in out
+    doc = json.loads(report.read_text())
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert doc["episodes"] == 2 and sum("outcome" in x for x in lines) == 2
+    assert sum("setpoint" in x for x in lines) == doc["policy_steps"]
+    with pytest.raises(SystemExit):
+        deploy.main(["run", str(run_dir), "--mismatch", "masses=2"])
+    assert "unknown mismatch key 'masses'; valid keys: mass_scale" in capsys.readouterr().err

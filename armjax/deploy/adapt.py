@@ -464,7 +464,7 @@ def adapt(run_dir: Path, mismatch: Mismatch, config: AdaptConfig = AdaptConfig()
 
 
 # ---------------------------------------------------------------- command line
-def _mismatch_argument(text: str) -> Mismatch:
+def mismatch_argument(text: str) -> Mismatch:
     # argparse replaces a type function's ValueError with a message of its own
     try:
         return parse_mismatch(text)
@@ -476,7 +476,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The `deploy adapt` arguments, on `p` (a subparser, or a parser of its own)."""
     d = AdaptConfig()
     p.add_argument("run_dir", type=Path)
-    p.add_argument("--mismatch", type=_mismatch_argument, default=Mismatch(mass_scale=1.3, latency=2),
+    p.add_argument("--mismatch", type=mismatch_argument, default=Mismatch(mass_scale=1.3, latency=2),
                    help=f"the simulated arm, key=value,...; keys: {', '.join(MISMATCH_KEYS)} "
                         "(default: mass_scale=1.3,latency=2)")
     p.add_argument("--record-episodes", type=int, default=d.record_episodes)

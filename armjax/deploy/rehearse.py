@@ -61,6 +61,7 @@ class Rehearsal:
     robot: SimRobot
     task: TaskModel
     scene_env: Env  # the env whose held-out scenes are played
+    cycles: list[dict] = dataclasses.field(default_factory=list)  # the controller's log of policy cycles
 
 
 def exported_policy(run: Run, runtime: str, directory: Path) -> NumpyPolicy | OnnxPolicy:
@@ -88,9 +89,10 @@ def build(run: Run, config: DeployConfig = DeployConfig(), directory: Path | Non
     if controls.trip_rules is None:  # the rules that correct a command in place do not count towards a stop
         controls = dataclasses.replace(controls, trip_rules=tuple(r for r in safety.RULES
                                                                   if config.rules.action(r) != "clamp"))
+    cycles: list[dict] = []
     controller = Controller(robot, task, policy, checker, shaper, controls,
-                            retreat=_retreat_planner(scene_env, task.home))
-    return Rehearsal(controller, robot, task, scene_env)
+                            retreat=_retreat_planner(scene_env, task.home), log=cycles.append)
+    return Rehearsal(controller, robot, task, scene_env, cycles)
 
 
 def _state(env: Env, q: np.ndarray, target: np.ndarray, obstacles: dict | None) -> Any:
@@ -151,16 +153,34 @@ def play(rehearsal: Rehearsal, scene: Scene) -> Episode:
 
 
 def rehearse(rehearsal: Rehearsal, scenes_: list[Scene], seconds: float | None = None,
-             progress: bool = True) -> dict[str, Any]:
-    """Plays `scenes_` in turn (until `seconds` of wall time, where given): the report."""
+             progress: bool = True, log: Path | None = None) -> dict[str, Any]:
+    """Plays `scenes_` in turn (until `seconds` of wall time, where given): the
+    report. `log`: a JSONL file of every policy cycle and every episode's
+    outcome, written between episodes (not inside the timed loop)."""
     from tqdm.auto import tqdm
 
     t0, episodes = time.perf_counter(), []
-    for scene in tqdm(scenes_, desc="episodes", unit="ep", disable=not progress):
-        episodes.append(play(rehearsal, scene))
-        if seconds is not None and time.perf_counter() - t0 >= seconds:
-            break
+    out = None if log is None else open(log, "w")
+    try:
+        for i, scene in enumerate(tqdm(scenes_, desc="episodes", unit="ep", disable=not progress)):
+            rehearsal.cycles.clear()
+            episodes.append(play(rehearsal, scene))
+            if out is not None:
+                for cycle in rehearsal.cycles:
+                    out.write(json.dumps({"episode": i, **cycle}) + "\n")
+                out.write(json.dumps({"episode": i, **_episode_row(episodes[-1])}) + "\n")
+            if seconds is not None and time.perf_counter() - t0 >= seconds:
+                break
+    finally:
+        if out is not None:
+            out.close()
     return report(rehearsal, episodes, time.perf_counter() - t0)
+
+
+def _episode_row(e: Episode) -> dict[str, Any]:
+    return {"outcome": e.outcome, "steps": e.steps, "final_distance": e.final_distance,
+            "min_world_margin": e.min_world_margin, "min_self_margin": e.min_self_margin,
+            "events": [dataclasses.asdict(ev) for ev in e.events]}
 
 
 def report(rehearsal: Rehearsal, episodes: list[Episode], wall_s: float) -> dict[str, Any]:
@@ -175,9 +195,7 @@ def report(rehearsal: Rehearsal, episodes: list[Episode], wall_s: float) -> dict
         "outcomes": dict(outcomes), "events": dict(events),
         "policy_steps": timing.cycles["policy"], "servo_ticks": timing.cycles["servo"],
         "deadline_misses": dict(timing.misses), "latency": timing.table(),
-        "per_episode": [{"outcome": e.outcome, "steps": e.steps, "final_distance": e.final_distance,
-                         "min_world_margin": e.min_world_margin, "min_self_margin": e.min_self_margin,
-                         "events": [dataclasses.asdict(ev) for ev in e.events]} for e in episodes],
+        "per_episode": [_episode_row(e) for e in episodes],
     }
 
 
