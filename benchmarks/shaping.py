@@ -1,7 +1,7 @@
 """What command shaping does to the arm's motion, and what it costs a servo tick.
 
     python benchmarks/shaping.py                    # ShapingConfig's defaults, 300 policy steps a sequence
-    python benchmarks/shaping.py --max-jerk 500 --alpha 0.1
+    python benchmarks/shaping.py --max-jerk 5e4 --arrival 1.0 --alpha 0.1
 
 Two sequences of policy targets at 50 Hz, each played on the nominal
 `SimRobot` (MuJoCo C at the 500 Hz servo rate, the env's model) through each
@@ -168,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=300, help="policy steps a sequence")
     p.add_argument("--max-acceleration", type=float, default=ShapingConfig.max_acceleration)
     p.add_argument("--max-jerk", type=float, default=ShapingConfig.max_jerk)
+    p.add_argument("--arrival", type=float, default=ShapingConfig.arrival,
+                   help="ruckig: the share of the policy period by which each target is passed")
     p.add_argument("--alpha", type=float, default=ShapingConfig.alpha, help="exponential filter")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tag", default=None)
@@ -180,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     sequences = {"random": random_targets(rng, args.steps, step_size, lo, hi),
                  "reach": reach_targets(rng, args.steps, step_size, lo, hi)}
     configs = {k: ShapingConfig(kind=k, max_acceleration=args.max_acceleration, max_jerk=args.max_jerk,
-                                alpha=args.alpha) for k in ("none", "ruckig", "exponential")}
+                                arrival=args.arrival, alpha=args.alpha) for k in ("none", "ruckig", "exponential")}
     assert set(configs) == set(SHAPERS)
     rows, plays = [], {}
     for name, targets in sequences.items():

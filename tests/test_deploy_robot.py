@@ -247,9 +247,11 @@ def _finite_differences(q, dt):
     return v, a, np.diff(a, axis=0) / dt
 
 
-def test_ruckig_stays_within_its_limits_and_reaches_the_target():
-    vmax, amax, jmax = np.array([3.14, 3.14, 3.14, 2.6, 2.6, 2.6]), 30.0, 1000.0
-    s = shaping.RuckigShaper(6, 0.002, vmax, amax, jmax)
+@pytest.mark.parametrize("follow, arrival, amax, jmax", [(False, 1.0, 30.0, 1000.0), (True, 1.0, 30.0, 1000.0),
+                                                        (True, 0.5, 640.0, 1.6e5)])
+def test_ruckig_stays_within_its_limits_and_reaches_the_target(follow, arrival, amax, jmax):
+    vmax = np.array([3.14, 3.14, 3.14, 2.6, 2.6, 2.6])
+    s = shaping.RuckigShaper(6, 0.002, vmax, amax, jmax, follow=follow, arrival=arrival)
     s.reset(HOME)
     rng = np.random.default_rng(0)
     target, q = HOME.copy(), [HOME]
@@ -263,6 +265,42 @@ def test_ruckig_stays_within_its_limits_and_reaches_the_target():
     assert np.abs(a).max() <= amax * (1 + 1e-6) and np.abs(j).max() <= jmax * (1 + 1e-6)
     np.testing.assert_allclose(q[-1], target, atol=1e-9)
     np.testing.assert_allclose(s.state[1], 0.0, atol=1e-9)
+
+
+def _stream(shaper, targets, ticks=10, tail=0):
+    """Plays targets one a policy period (`ticks` servo ticks); the setpoints."""
+    q = []
+    for target in targets:
+        shaper.set_target(target)
+        q += [shaper.next() for _ in range(ticks)]
+    return np.array(q + [shaper.next() for _ in range(tail)])
+
+
+def test_ruckig_follows_a_steady_stream_at_its_speed_and_ends_at_rest_on_its_last_target():
+    vmax, speed, step = np.full(6, 3.14 * 1.2), np.array([3.14, -3.14, 1.0, 0.0, 2.6, -0.5]), 0.02
+    targets = HOME + speed * step * np.arange(1, 41)[:, None]
+    for arrival in (1.0, 0.5):
+        s = shaping.RuckigShaper(6, 0.002, vmax, 640.0, 1.6e5, arrival=arrival)
+        s.reset(HOME)
+        q = _stream(s, targets, tail=200)
+        v = np.diff(q, axis=0) / 0.002
+        # past the start-up, no stop-and-go: the stream's own speed at every tick, `arrival` x period behind
+        np.testing.assert_allclose(v[100:390], np.broadcast_to(speed, (290, 6)), atol=1e-6)
+        np.testing.assert_allclose(q[390 - 1 + round(10 * arrival)], targets[39], atol=1e-9)
+        # the stream stops: brake, come back, rest on the last target, the overshoot within the braking distance
+        np.testing.assert_allclose(q[-1], targets[-1], atol=1e-9)
+        np.testing.assert_allclose(s.state[1], 0.0, atol=1e-9)
+        overshoot = np.abs(q - targets[-1]).max(axis=0, where=np.arange(len(q))[:, None] >= 400, initial=0)
+        assert (overshoot <= np.abs(speed) * (1 - arrival) * step + speed ** 2 / 640 + 0.01).all()
+
+
+def test_ruckig_not_following_stops_at_every_target():
+    s = shaping.RuckigShaper(6, 0.002, np.full(6, 3.14), 640.0, 1.6e5, follow=False)
+    s.reset(HOME)
+    targets = HOME + 0.02 * np.arange(1, 6)[:, None]  # small steps: each reachable from rest within a period
+    q = _stream(s, targets)
+    np.testing.assert_allclose(q[9::10], targets, atol=1e-9)
+    np.testing.assert_allclose(q[9::10] - q[8::10], 0.0, atol=1e-9)
 
 
 def test_exponential_filter_and_no_shaping_behave_as_stated():
@@ -282,8 +320,10 @@ def test_exponential_filter_and_no_shaping_behave_as_stated():
 def test_make_shaper_follows_the_config():
     limits = ReachConfig().velocity_limits
     r = shaping.make_shaper(shaping.ShapingConfig(), limits, 0.002)
-    assert isinstance(r, shaping.RuckigShaper) and np.array_equal(r.max_velocity, limits)
+    assert isinstance(r, shaping.RuckigShaper) and r.follow and r.arrival == shaping.ShapingConfig().arrival
+    np.testing.assert_allclose(r.max_velocity, np.asarray(limits) * shaping.ShapingConfig().velocity_margin)
     assert r.max_jerk[0] == shaping.ShapingConfig().max_jerk
+    assert not shaping.make_shaper(shaping.ShapingConfig(follow=False), limits, 0.002).follow
     assert isinstance(shaping.make_shaper(shaping.ShapingConfig(kind="none"), limits, 0.002), shaping.NoShaping)
     e = shaping.make_shaper(shaping.ShapingConfig(kind="exponential", alpha=0.5), limits, 0.002)
     assert isinstance(e, shaping.ExponentialFilter) and e.alpha == 0.5
@@ -295,6 +335,8 @@ def test_make_shaper_follows_the_config():
     ({"max_jerk": float("inf")}, "max_jerk=inf must be a finite number > 0"),
     ({"alpha": 1.5}, "alpha=1.5: need 0 < alpha <= 1"),
     ({"max_velocity": (1.0, -1.0)}, "max_velocity=.*one value > 0 per joint"),
+    ({"arrival": 0.0}, "arrival=0.0: need 0 < arrival <= 1"),
+    ({"velocity_margin": -1.0}, "velocity_margin=-1.0 must be a finite number > 0"),
 ])
 def test_bad_shaping_configs_raise_one_clear_error(bad, match):
     with pytest.raises(ValueError, match=match):
@@ -308,3 +350,5 @@ def test_bad_shaper_arguments_raise_one_clear_error():
         shaping.RuckigShaper(6, 0.002, 1.0, 1.0, [1.0, 2.0])
     with pytest.raises(ValueError, match="target must be 6 finite"):
         shaping.NoShaping(6).set_target(np.zeros(3))
+    with pytest.raises(ValueError, match="arrival=1.5: need 0 < arrival <= 1"):
+        shaping.RuckigShaper(6, 0.002, 1.0, 1.0, 1.0, arrival=1.5)

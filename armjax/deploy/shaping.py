@@ -9,8 +9,9 @@ the policy and the servos; every shaper has the same small interface:
     shaper.set_target(q)     # a new policy target (once a policy step)
     q_cmd = shaper.next()    # the setpoint for the next servo tick
 
-`RuckigShaper` plans a time-optimal jerk-limited trajectory (Ruckig) from the
-shaper's current position, velocity and acceleration to each new target;
+`RuckigShaper` plans a jerk-limited trajectory (Ruckig) from the shaper's
+current position, velocity and acceleration through each new target at the
+target stream's speed;
 `ExponentialFilter` is a first-order low-pass (cheap, but neither velocity
 nor jerk is bounded). `ShapingConfig` picks one, with limits derived from the
 env's velocity limits; `make_shaper` builds it.
@@ -26,7 +27,7 @@ from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
-from ruckig import InputParameter, OutputParameter, Result, Ruckig
+from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError
 
 SHAPERS = ("ruckig", "exponential", "none")
 
@@ -100,16 +101,31 @@ class RuckigShaper:
 
     `set_target` plans from the shaper's own commanded (position, velocity,
     acceleration), so the setpoint stream stays continuous in acceleration
-    when a new target cuts a trajectory short, to rest at the target (zero
-    velocity there: a target the safety checker approved is a place to stop,
-    not to pass through). Planning happens in `set_target`; `next` only
-    samples the planned trajectory one servo period further."""
+    when a new target cuts a trajectory short. `next` only samples the
+    planned trajectory one servo period further.
+
+    `follow` True: each target is a point to pass through, `arrival` x the
+    policy period after it arrives, at the target stream's velocity ((new − previous target) / period,
+    clipped to `max_velocity`), with the segment stretched to span the period
+    (Ruckig's `minimum_duration`), then on at that velocity until the next
+    target. A stream at constant speed is then tracked at that speed,
+    `arrival` x period behind, instead of stopping at every target.
+    The period is the servo ticks between two `set_target` calls; the first
+    target after `reset` (no period yet) is planned as a stop. If no new
+    target comes by the end of a segment, the shaper brakes and comes back
+    to the last target (an overshoot of at most the braking distance from
+    the target's speed), so a stream that ends still ends at rest on its last
+    target. `follow` False: every target is a place to stop (zero velocity
+    there)."""
 
     def __init__(self, nu: int, servo_dt: float, max_velocity: float | Sequence[float],
-                 max_acceleration: float | Sequence[float], max_jerk: float | Sequence[float]):
+                 max_acceleration: float | Sequence[float], max_jerk: float | Sequence[float],
+                 follow: bool = True, arrival: float = 1.0):
         if not (math.isfinite(servo_dt) and servo_dt > 0):
             raise ValueError(f"servo_dt={servo_dt!r} must be > 0")
-        self.nu, self.servo_dt = nu, float(servo_dt)
+        if not (math.isfinite(arrival) and 0 < arrival <= 1):
+            raise ValueError(f"arrival={arrival!r}: need 0 < arrival <= 1 (a share of the policy period)")
+        self.nu, self.servo_dt, self.follow, self.arrival = nu, float(servo_dt), bool(follow), float(arrival)
         self.max_velocity = _limits(max_velocity, nu, "max_velocity")
         self.max_acceleration = _limits(max_acceleration, nu, "max_acceleration")
         self.max_jerk = _limits(max_jerk, nu, "max_jerk")
@@ -126,20 +142,36 @@ class RuckigShaper:
         zero = [0.0] * self.nu
         self._in.current_position, self._in.current_velocity, self._in.current_acceleration = q.tolist(), zero, zero
         self._in.target_position, self._in.target_velocity, self._in.target_acceleration = q.tolist(), zero, zero
+        self._in.minimum_duration = None
         self._otg.reset()
         self._pending = None
         self._hold, self._finished = q, True
+        self._target = q.copy()
+        self._ticks = 0  # servo ticks since the last target: 0, no period known yet
+        self._period = 0  # servo ticks between the last two targets
 
     def set_target(self, q: np.ndarray) -> None:
-        self._in.target_position = _vector(q, self.nu, "target").tolist()
+        q = _vector(q, self.nu, "target")
+        period = self._ticks * self.servo_dt
+        if self.follow and period > 0:
+            velocity = np.clip((q - self._target) / period, -self.max_velocity, self.max_velocity)
+            self._plan(q, velocity, self.arrival * period)
+        else:
+            self._plan(q, np.zeros(self.nu), None)
+        self._target, self._period, self._ticks = q, self._ticks, 0
         self._pending = self._update()
 
     def next(self) -> np.ndarray:
+        self._ticks += 1
         if self._pending is not None:
             q, self._pending = self._pending, None
             return q
         if self._finished:
-            return self._hold.copy()
+            if not any(self._in.target_velocity):
+                return self._hold.copy()
+            if self._ticks <= self._period:  # through the target early: on at its speed until the next
+                return self._coast()
+            self._plan(self._target, np.zeros(self.nu), None)  # the stream stopped: brake, back to its last target
         return self._update()
 
     @property
@@ -148,10 +180,18 @@ class RuckigShaper:
         i = self._in
         return np.array(i.current_position), np.array(i.current_velocity), np.array(i.current_acceleration)
 
+    def _coast(self) -> np.ndarray:
+        i = self._in
+        q = np.array(i.current_position) + self.servo_dt * np.array(i.current_velocity)
+        i.current_position, i.current_acceleration = q.tolist(), [0.0] * self.nu
+        return q
+
+    def _plan(self, position: np.ndarray, velocity: np.ndarray, duration: float | None) -> None:
+        self._in.target_position, self._in.target_velocity = position.tolist(), velocity.tolist()
+        self._in.minimum_duration = duration
+
     def _update(self) -> np.ndarray:
-        result = self._otg.update(self._in, self._out)
-        if result not in (Result.Working, Result.Finished):
-            raise RuntimeError(f"ruckig could not plan to {self._in.target_position}: {result}")
+        result = self._solve()
         self._out.pass_to_input(self._in)
         self._finished = result == Result.Finished
         q = np.array(self._out.new_position)
@@ -159,43 +199,75 @@ class RuckigShaper:
             self._hold = q
         return q
 
+    def _solve(self) -> Result:
+        """One Ruckig step. Ruckig's time synchronisation fails now and then on
+        a pass-through state with a set duration; the plan is then relaxed,
+        first to the time-optimal pass, then to a stop at the target, so a
+        numerical corner never costs the arm its setpoint stream."""
+        relaxations = [lambda: setattr(self._in, "minimum_duration", None),
+                       lambda: setattr(self._in, "target_velocity", [0.0] * self.nu)]
+        while True:
+            try:
+                result = self._otg.update(self._in, self._out)
+            except RuckigError as err:
+                result, why = Result.Error, str(err).strip().splitlines()[0]
+            else:
+                why = str(result)
+            if result in (Result.Working, Result.Finished):
+                return result
+            if not relaxations:
+                raise RuntimeError(f"ruckig could not plan to {self._in.target_position}: {why}")
+            relaxations.pop(0)()
+
 
 @dataclasses.dataclass(frozen=True)
 class ShapingConfig:
     """Which shaper, and its limits. `max_velocity` None: the env's
-    `velocity_limits` (the policy's own per-step bound, so a full-speed policy
-    is not slowed down).
+    `velocity_limits` x `velocity_margin`.
 
-    The acceleration and jerk defaults come from the env's timing: reach the
-    top speed (3.14 rad/s) in about 1.5 policy steps (3.14 / 0.03 s ≈ 100
-    rad/s²) with the acceleration ramped up within one (100 / 0.02 s = 5000
-    rad/s³). Against the unshaped step (~1.6e4 rad/s² and ~1.6e7 rad/s³
-    commanded, ~1e6 rad/s³ measured) that cuts the arm's peak jerk ~170x,
-    while the shaped arm strays ~0.03 rad RMS from the unshaped one
-    (`benchmarks/shaping.py`; 30 and 1000 give ~650x and 0.055 rad). On
-    hardware, lower them to the arm's rated joint limits where those are
-    smaller. `alpha` 0.2: a time constant of ~9 ms, half a policy step."""
+    The Ruckig defaults are sized to the policy's largest demands, at the
+    env's timing (a step of up to velocity_limit x ctrl_dt = 0.063 rad per
+    20 ms period, 3.14 rad/s): each target is passed half a period after it
+    arrives (`arrival` 0.5, a 10 ms lag: about what the exponential filter
+    adds, which the policy, trained on the bare servo, tolerates; passing at
+    the period's end, 20 ms, cost it 2-3 points); a full reversal of speed
+    (2 x 3.14 rad/s) within that half period needs ~640 rad/s²; the jerk
+    ramps that acceleration within a fifth of the period (640 / 0.004 s =
+    1.6e5 rad/s³); and the velocity limit sits 20 % above the policy's so the
+    shaper, once behind, catches up. On 400 held-out arm_reach episodes
+    through the controller that keeps success within 1 point of unshaped
+    (97.75 % against 98.5 %, the exponential filter's 97.75 %) and cuts
+    peak jerk ~100x commanded (1.6e5 against 1.6e7 rad/s³) and ~20x
+    measured (5e4 against 1e6); halving the acceleration and jerk lost
+    another point, doubling them gained nothing. On hardware, lower them to
+    the arm's rated joint limits where those are smaller. `alpha` 0.2: a
+    time constant of ~9 ms, half a policy step."""
 
     kind: str = "ruckig"  # ruckig | exponential | none
-    max_velocity: tuple[float, ...] | None = None  # rad/s, per joint; None: the env's velocity_limits
-    max_acceleration: float = 100.0  # rad/s², every joint
-    max_jerk: float = 5000.0  # rad/s³, every joint
+    max_velocity: tuple[float, ...] | None = None  # rad/s, per joint; None: velocity_limits x velocity_margin
+    velocity_margin: float = 1.2  # the env's velocity_limits' share the shaper may use (> 1: room to catch up)
+    max_acceleration: float = 640.0  # rad/s², every joint
+    max_jerk: float = 1.6e5  # rad/s³, every joint
     alpha: float = 0.2  # exponential: the share of the remaining gap closed a servo tick
+    follow: bool = True  # ruckig: pass through the targets at the stream's speed (False: stop at each)
+    arrival: float = 0.5  # ruckig, follow: the share of the policy period by which each target is passed
 
     def __post_init__(self):
         if self.kind not in SHAPERS:
             raise ValueError(f"shaping kind={self.kind!r}; choose one of {SHAPERS}")
-        for name in ("max_acceleration", "max_jerk"):
+        for name in ("max_acceleration", "max_jerk", "velocity_margin"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"shaping {name}={v!r} must be a finite number > 0")
         if not (isinstance(self.alpha, (int, float)) and 0 < self.alpha <= 1):
             raise ValueError(f"shaping alpha={self.alpha!r}: need 0 < alpha <= 1 (1: no filtering)")
+        if not (isinstance(self.arrival, (int, float)) and 0 < self.arrival <= 1):
+            raise ValueError(f"shaping arrival={self.arrival!r}: need 0 < arrival <= 1 (a share of the policy period)")
         if self.max_velocity is not None:
             v = np.asarray(self.max_velocity, np.float64)
             if v.ndim != 1 or not (np.isfinite(v).all() and (v > 0).all()):
                 raise ValueError(f"shaping max_velocity={self.max_velocity!r}: need one value > 0 per joint, "
-                                 "or None (the env's velocity_limits)")
+                                 "or None (the env's velocity_limits x velocity_margin)")
 
 
 def make_shaper(config: ShapingConfig, velocity_limits: Sequence[float], servo_dt: float) -> Shaper:
@@ -206,7 +278,9 @@ def make_shaper(config: ShapingConfig, velocity_limits: Sequence[float], servo_d
         return NoShaping(nu)
     if config.kind == "exponential":
         return ExponentialFilter(nu, config.alpha)
-    vmax = velocity_limits if config.max_velocity is None else config.max_velocity
+    vmax = (tuple(config.velocity_margin * np.asarray(velocity_limits, np.float64)) if config.max_velocity is None
+            else config.max_velocity)
     if len(vmax) != nu:
         raise ValueError(f"shaping max_velocity has {len(vmax)} entries, the arm has {nu} joints")
-    return RuckigShaper(nu, servo_dt, vmax, config.max_acceleration, config.max_jerk)
+    return RuckigShaper(nu, servo_dt, vmax, config.max_acceleration, config.max_jerk, config.follow,
+                        config.arrival)
