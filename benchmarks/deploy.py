@@ -13,32 +13,35 @@ Three sections, each on the same held-out scenes the compiled evaluation plays:
 * shaping: the controller with none / ruckig / exponential shaping: success,
   and the peak acceleration and jerk of the commanded setpoints and of the
   measured joint motion;
-* realtime: the controller paced to the wall clock at 50 Hz policy / 500 Hz
+* latency: the controller paced to the wall clock at 50 Hz policy / 500 Hz
   servo for `--realtime-steps` policy steps (reach policy, and the stack):
   latency per stage (p50, p99, max) and deadline misses.
 
-Writes `benchmarks/results/deploy-<machine>.json`.
+Writes `benchmarks/results/deploy_<section>-<machine>.json`; with `--adapted runs/<run>` (one
+`python -m armjax deploy adapt` wrote) its before/after table too.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import json
 import sys
 from pathlib import Path
 
 import jax
 import numpy as np
 
-from armjax import envs, scenes
+from armjax import envs, safety, scenes
 from armjax.artifacts import load_run
-from armjax.deploy import rehearse
+from armjax.deploy import adapt, rehearse
 from armjax.deploy.controller import ControllerConfig
 from armjax.deploy.shaping import ShapingConfig
 from armjax.evaluate import make_actor, rollout_episodes
 from armjax.planning import stack
 from armjax.planning.bank import plan_bank
 from benchmarks.common import print_table, write_results
+
+SECTIONS = ("parity", "shaping", "latency", "adapt")
 
 
 def _peaks(trace, dt: float) -> dict[str, float]:
@@ -64,19 +67,22 @@ def _play_all(r: rehearse.Rehearsal, scene_list: list, peaks: bool = False) -> t
     return episodes, worst
 
 
-def _compiled(run, episodes: int, track: bool) -> dict[str, np.ndarray]:
-    """The compiled evaluation's per-scene success and collision: the run's
-    held-out scenes, or for a tracker the stack's (`planning.stack.run`'s steps)."""
-    act = make_actor(run.trainer, run.params, run.obs_stats, True)
-    key = jax.random.PRNGKey(scenes.HELDOUT_SEED + 1)
-    if not track:
-        states = scenes.scene_set(run.env, episodes)
-        out = jax.jit(lambda s, k: scenes.play(run.env, act, s, k))(states, key)
-    else:
+def _compiled(run, episodes: int, track: bool, rules: safety.SafetyRules | None) -> dict[str, np.ndarray]:
+    """The compiled evaluation's per-scene success and collision, every command
+    through the JAX checker where `rules` are given: the run's held-out scenes,
+    or for a tracker the stack's (`planning.stack.run`'s steps)."""
+    env = run.env
+    states = None
+    if track:
         plain = envs.make(stack.HELD_OUT_TASK, physics=run.env.config.physics)
-        bank, _ = plan_bank(plain, stack.held_out(plain, episodes, False))
+        bank, _ = plan_bank(plain, stack.held_out(plain, episodes, False), progress=False)
         env, states = stack.tracking_states(run.env, bank, Path(run.directory))
-        out = jax.jit(lambda s, k: rollout_episodes(env, act, k, episodes, states=s)[0])(states, key)
+    act = make_actor(run.trainer, run.params, run.obs_stats, True)
+    if rules is not None:
+        act = safety.filtered_actor(env, act, rules)
+    states = scenes.scene_set(env, episodes) if states is None else states
+    out = jax.jit(lambda s, k: rollout_episodes(env, act, k, episodes, states=s)[0])(
+        states, jax.random.PRNGKey(scenes.HELDOUT_SEED + 1))
     return {k: np.asarray(out[k]) > 0 for k in ("success", "collision")}
 
 
@@ -85,16 +91,19 @@ def parity(run, episodes: int, track: bool, directory: Path) -> dict:
     config = rehearse.DeployConfig(shaping=ShapingConfig(kind="none"),
                                    controller=ControllerConfig(realtime=False))
     r = rehearse.build(run, config, directory)
-    compiled = _compiled(run, episodes, track)
+    plain, checked = _compiled(run, episodes, track, None), _compiled(run, episodes, track, config.rules)
     played, _ = _play_all(r, rehearse.held_out_scenes(r.scene_env, episodes))
     doc = rehearse.report(r, played, 0.0)
     collided = np.asarray([e.outcome == "collision" for e in played])
+    success = np.asarray([e.outcome == "success" for e in played])
     return {"section": "parity", "policy": "stack" if track else "reach", "episodes": episodes,
-            "compiled_success": float(compiled["success"].mean()),
-            "compiled_collision": float(compiled["collision"].mean()),
+            "compiled_success": float(plain["success"].mean()), "compiled_collision": float(plain["collision"].mean()),
+            "compiled_checked_success": float(checked["success"].mean()),
+            "compiled_checked_collision": float(checked["collision"].mean()),
             "controller_success": doc["success_rate"], "controller_collision": doc["collision_rate"],
-            "new_collisions": int((collided & ~compiled["collision"]).sum()),
-            "same_outcome": float(np.mean([(e.outcome == "success") == s for e, s in zip(played, compiled["success"])])),
+            "new_collisions": int((collided & ~plain["collision"]).sum()),
+            "new_collisions_vs_checked": int((collided & ~checked["collision"]).sum()),
+            "same_success_as_checked": float(np.mean(success == checked["success"])),
             "controller_outcomes": doc["outcomes"], "events": doc["events"]}
 
 
@@ -114,8 +123,9 @@ def shaping(run, episodes: int, track: bool, directory: Path) -> list[dict]:
     return rows
 
 
-def realtime(run, steps: int, track: bool, directory: Path) -> dict:
-    """The controller at the wall clock's pace until `steps` policy steps have run."""
+def realtime(run, steps: int, track: bool, directory: Path) -> list[dict]:
+    """The controller at the wall clock's pace until `steps` policy steps have run:
+    one summary row, then one row per loop and stage."""
     r = rehearse.build(run, rehearse.DeployConfig(), directory)
     scene_list = rehearse.held_out_scenes(r.scene_env, 1000)
     played, i = [], 0
@@ -124,10 +134,21 @@ def realtime(run, steps: int, track: bool, directory: Path) -> dict:
         i += 1
     doc = rehearse.report(r, played, 0.0)
     rehearse.print_report(doc)
-    return {"section": "realtime", "policy": "stack" if track else "reach", "policy_steps": doc["policy_steps"],
-            "servo_ticks": doc["servo_ticks"], "deadline_misses": doc["deadline_misses"],
-            "episodes": doc["episodes"], "success": doc["success_rate"], "latency": doc["latency"],
-            "events": doc["events"]}
+    policy = "stack" if track else "reach"
+    summary = {"policy": policy, "loop": "all", "stage": "summary", "policy_steps": doc["policy_steps"],
+               "servo_ticks": doc["servo_ticks"], "misses_policy": doc["deadline_misses"]["policy"],
+               "misses_servo": doc["deadline_misses"]["servo"], "episodes": doc["episodes"],
+               "success": doc["success_rate"], "events": doc["events"]}
+    return [summary] + [{"policy": policy, **row} for row in doc["latency"]]
+
+
+def adaptation(adapted: Path) -> list[dict]:
+    """The rows `deploy adapt` wrote into its fine-tuned run (adapt.json)."""
+    doc = json.loads((adapted / "adapt.json").read_text())
+    estimate = ",".join(f"{k}={v:.3g}" for k, v in doc["estimate"].items() if k in ("mass_scale", "latency"))
+    return [{"policy": r["policy"], "arm": r["arm"], "success": r["success_rate"], "collision": r["collision_rate"],
+             "timeouts": r["timeouts"], "mismatch": adapt.describe(adapt.Mismatch(**doc["mismatch"])),
+             "estimate": estimate, "fine_tune_steps": doc["fine_tune_steps"], "run": r["run"]} for r in doc["rows"]]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,23 +157,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--track", type=Path, default=None, help="an arm_track run directory: the stack too")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--realtime-steps", type=int, default=10_000)
-    p.add_argument("--sections", nargs="+", default=["parity", "shaping", "realtime"],
-                   choices=["parity", "shaping", "realtime"])
+    p.add_argument("--adapted", type=Path, default=None, help="a run `deploy adapt` wrote: its before/after table")
+    p.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS)
     p.add_argument("--tag", default=None)
     args = p.parse_args(argv)
-    rows = []
+    rows: dict[str, list[dict]] = {name: [] for name in args.sections}
     for path, track in ((args.run, False), (args.track, True)):
         if path is None:
             continue
         run, directory = load_run(path), Path(path) / "deploy"
-        if "parity" in args.sections:
-            rows.append(parity(run, args.episodes, track, directory))
-        if "shaping" in args.sections:
-            rows += shaping(run, args.episodes, track, directory)
-        if "realtime" in args.sections:
-            rows.append(realtime(run, args.realtime_steps, track, directory))
-    print_table([{k: v for k, v in row.items() if not isinstance(v, (list, dict))} for row in rows])
-    write_results("deploy", rows, {k: str(v) for k, v in vars(args).items()}, tag=args.tag)
+        if "parity" in rows:
+            rows["parity"].append(parity(run, args.episodes, track, directory))
+        if "shaping" in rows:
+            rows["shaping"] += shaping(run, args.episodes, track, directory)
+        if "latency" in rows:
+            rows["latency"] += realtime(run, args.realtime_steps, track, directory)
+    if "adapt" in rows and args.adapted is not None:
+        rows["adapt"] = adaptation(args.adapted)
+    config = {k: str(v) for k, v in vars(args).items()}
+    for name, section in rows.items():
+        if section:
+            print_table([{k: v for k, v in row.items() if not isinstance(v, (list, dict))} for row in section])
+            write_results(f"deploy_{name}", section, config, tag=args.tag)
     return 0
 
 

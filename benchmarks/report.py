@@ -234,6 +234,36 @@ SIMPLE_SECTIONS = (
      "Each program of a `train.py` start, and the env step with its parts switched off one by one, "
      "compiled alone and cold (`benchmarks/compile_time.py`): a part's share is the difference of two rows.",
      ["table", "part", "trace_lower_s", "compile_s"]),
+    ("deploy_parity", "Deployment: the robot-side loop against the compiled evaluation",
+     "The same 1000 held-out scenes played by the compiled evaluation (without and with the JAX checker) and by "
+     "the `Controller` on a simulated arm (exported policy, NumPy task model and checker, no shaping, as fast as it "
+     "runs); `new_collisions`: collisions the controller has that the compiled evaluation does not "
+     "(`benchmarks/deploy.py --sections parity`).",
+     ["policy", "episodes", "compiled_success", "compiled_collision", "compiled_checked_success",
+      "controller_success", "controller_collision", "new_collisions", "same_success_as_checked"]),
+    ("deploy_shaping", "Deployment: command shaping",
+     "Success and peak joint acceleration and jerk (any joint, any episode) of the commanded setpoints and of the "
+     "measured motion, per shaper (`benchmarks/deploy.py --sections shaping`).",
+     ["policy", "shaping", "episodes", "success", "collision", "peak_acc_commanded", "peak_jerk_commanded",
+      "peak_acc_measured", "peak_jerk_measured", "jerk_reduction_measured"]),
+    ("deploy_latency", "Deployment: the real-time loop (50 Hz policy, 500 Hz servo)",
+     "Paced to the wall clock on a simulated arm: per-stage time of every policy cycle and servo tick, and the "
+     "deadline misses (`benchmarks/deploy.py --sections latency`).",
+     ["policy", "loop", "stage", "n", "p50_us", "p99_us", "max_us", "policy_steps", "misses_policy",
+      "misses_servo", "success"]),
+    ("deploy_adapt", "Deployment: online adaptation",
+     "Record on a mismatched simulated arm, identify the mismatch, fine-tune around it, then 1000 held-out scenes "
+     "on both arms before and after (`python -m armjax deploy adapt`).",
+     ["policy", "arm", "success", "collision", "timeouts", "mismatch", "estimate", "fine_tune_steps"]),
+    ("deploy_inference", "Deployment: inference, one observation at a time",
+     "The exported policy in ONNX Runtime and in the NumPy runtime, microseconds a call "
+     "(`benchmarks/deploy_inference.py`).",
+     ["space", "ops", "onnx_p50", "onnx_p99", "onnx_max", "numpy_p50", "numpy_p99", "numpy_max"]),
+    ("shaping", "Shaping on step sequences",
+     "Synthetic target sequences through each shaper on the simulated arm: peaks commanded and measured, the gap "
+     "to the unshaped arm, the cost per call (`benchmarks/shaping.py`).",
+     ["sequence", "shaper", "cmd_acc_peak", "cmd_jerk_peak", "meas_acc_peak", "meas_jerk_peak", "cmd_jerk_reduction",
+      "meas_jerk_reduction", "gap_rms_rad", "cycle_p99_us", "set_target_p99_us", "next_p99_us"]),
     ("safety", "Safety filter (held-out scenes)",
      "One obstacle policy with the deployment filter off and at several clearances "
      "(`python -m armjax deploy safety`).",
