@@ -153,7 +153,7 @@ def adaptation(adapted: Path) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--run", type=Path, required=True, help="a reach policy's run directory")
+    p.add_argument("--run", type=Path, default=None, help="a reach policy's run directory")
     p.add_argument("--track", type=Path, default=None, help="an arm_track run directory: the stack too")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--realtime-steps", type=int, default=10_000)
