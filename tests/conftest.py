@@ -3,9 +3,11 @@ import os
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
 import jax
+import numpy as np
 import pytest
 
 from armjax import envs, runner
+from armjax.envs.reach import track
 
 
 def pytest_collection_modifyitems(items):
@@ -45,3 +47,19 @@ def obstacle_env():
 @pytest.fixture(scope="session")
 def key():
     return jax.random.PRNGKey(0)
+
+
+@pytest.fixture(scope="session")
+def track_env(tmp_path_factory):
+    """arm_track on a tiny bank of two planned scenes (straight lines from zero)."""
+    n, t, slots = 2, 12, 3
+    ramp = np.linspace(0.0, 1.0, t)[None, :, None] * np.array([[0.3, -0.2, 0.25, 0.1, -0.3, 0.2]])[:, None, :]
+    path = np.concatenate([ramp, -ramp])
+    z = np.zeros
+    bank = {"start": z((n, 6)), "goal_qpos": path[:, -1], "target": np.full((n, 3), 0.3), "path": path,
+            "length": np.full(n, t, np.int32),
+            "obstacles": {"center": np.full((n, slots, 3), 0.4), "half_axis": np.full((n, slots, 3), 0.05),
+                          "radius": np.full((n, slots), 0.05), "active": np.eye(n, slots, dtype=bool),
+                          "capsule": z((n, slots), bool)}}
+    file = track.save_bank(tmp_path_factory.mktemp("bank") / "bank.npz", bank)
+    return envs.make("arm_track", physics="mujoco", track_bank=str(file))

@@ -150,22 +150,6 @@ def test_metadata_carries_the_observation_layout(space_run, obstacle_env, tmp_pa
     assert len(lines) == 2 and lines[0].split()[:2] == ["0:6", "qpos"]
 
 
-@pytest.fixture(scope="module")
-def track_env(tmp_path_factory):
-    """arm_track on a tiny bank of two planned scenes (straight lines from zero)."""
-    n, t, slots = 2, 12, 3
-    ramp = np.linspace(0.0, 1.0, t)[None, :, None] * np.array([[0.3, -0.2, 0.25, 0.1, -0.3, 0.2]])[:, None, :]
-    path = np.concatenate([ramp, -ramp])
-    z = np.zeros
-    bank = {"start": z((n, 6)), "goal_qpos": path[:, -1], "target": np.full((n, 3), 0.3), "path": path,
-            "length": np.full(n, t, np.int32),
-            "obstacles": {"center": np.full((n, slots, 3), 0.4), "half_axis": np.full((n, slots, 3), 0.05),
-                          "radius": np.full((n, slots), 0.05), "active": np.eye(n, slots, dtype=bool),
-                          "capsule": z((n, slots), bool)}}
-    file = track.save_bank(tmp_path_factory.mktemp("bank") / "bank.npz", bank)
-    return envs.make("arm_track", physics="mujoco", track_bank=str(file))
-
-
 def test_the_tracking_policy_exports_with_its_plan_features(track_env, tmp_path):
     run = _run(track_env, "continuous", env_name="arm_track")
     # the bank's first observations, and random ones for plan features away from the start's

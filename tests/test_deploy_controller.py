@@ -97,6 +97,38 @@ def test_task_model_is_the_env_twin(obstacle_env, held):
                 break
 
 
+def test_task_model_follows_the_plan_as_the_tracking_env(track_env):
+    """A tracking policy's plan features and feed-forward, past the plan's end,
+    as the env computes them; a scene whose plan fails is refused unmoved."""
+    env, bank = track_env, track_env.bank
+    plans = {i: np.asarray(bank.path[i, : int(bank.length[i])]) for i in range(bank.size)}
+    task = TaskModel(env, planner=lambda scene: plans[scene.index])
+    step, reset = jax.jit(env.step_episode), jax.jit(env.reset)
+    rng = np.random.default_rng(1)
+    for i in range(bank.size):
+        s = reset(jax.random.PRNGKey(i), None, jnp.asarray(i))
+        scene = Scene(np.asarray(s.physics.qpos), np.asarray(s.info["target"]),
+                      {k: np.asarray(v) for k, v in s.info["obstacles"].items()}, index=i)
+        assert task.start(scene) is None
+        for t in range(len(plans[i]) + 4):
+            ctrl = np.asarray(s.physics.ctrl, np.float64)
+            obs = task.observe(np.asarray(s.physics.qpos), np.asarray(s.physics.qvel), ctrl,
+                               np.asarray(s.info["prev_action"]), t)
+            np.testing.assert_allclose(obs, np.asarray(s.obs), atol=1e-5)
+            a = rng.uniform(-0.3, 0.3, env.action_size).astype(np.float32)
+            want = task.command(ctrl, a, t)
+            s = step(s, jnp.asarray(a))
+            np.testing.assert_allclose(want, np.asarray(s.physics.ctrl), atol=1e-6)
+    refused = TaskModel(env, planner=lambda scene: None)
+    robot = SimRobot(env.model, realtime=False)
+    ctl = Controller(robot, refused, lambda obs: np.zeros(6), PassChecker(), NoShaping(6),
+                     ControllerConfig(realtime=False))
+    ep = ctl.run(scene)
+    assert ep.outcome == "plan_failed" and robot.time == 0.0
+    with pytest.raises(ValueError, match="a tracking policy needs a planner"):
+        TaskModel(env)
+
+
 def test_a_reaching_policy_succeeds_through_the_controller(reach_env, open_scenes):
     ctl, robot, task, policy = _controller(reach_env)
     outcomes = [_play(ctl, robot, sc, policy).outcome for sc in open_scenes]
