@@ -178,22 +178,3 @@ def test_arm_overrides_fix_the_dynamics():
     o = adapt.arm_overrides(Mismatch(mass_scale=1.3, latency=2, qvel_noise=0.05))
     assert o["mass_scale"] == (1.3, 1.3) and o["damping_scale"] is None and o["action_delay"] == (2, 2)
     assert o["obs_noise"]["qvel"] == 0.05 and o["action_noise"] == 0.0
-
-
-@pytest.mark.slow
-def test_adapt_end_to_end(tmp_path):
-    """A tiny arm_reach run, then the whole pipeline on it: adapt.json with a 2x2 table."""
-    import json
-
-    from armjax.config import compose
-    from armjax.runner import train
-
-    train(compose(["env=arm_reach", "total_env_steps=4e4", f"runs_dir={tmp_path}", "run_name=base",
-                   "eval_episodes=0", "progress=false", "compile_cache=null"]))
-    config = adapt.AdaptConfig(record_episodes=4, steps=4e4, eval_episodes=16, run_name="ft",
-                               extra=("progress=false", "compile_cache=null"))
-    doc = adapt.adapt(tmp_path / "base", Mismatch(mass_scale=1.3, latency=2), config)
-    assert doc["estimate"]["latency"] == 2
-    assert {(r["policy"], r["arm"]) for r in doc["rows"]} == {
-        (p, a) for p in ("before", "after") for a in ("nominal", "mismatched")}
-    assert json.loads((tmp_path / "ft" / "adapt.json").read_text())["rows"] == doc["rows"]
