@@ -35,6 +35,7 @@ from armjax.envs.base import Env, PhysicsState, State
 from armjax.planning import bank as bank_lib
 from armjax.planning.ik import solve_ik_target
 from armjax.planning.planners import OMPLConfig, plan_trajectory
+from armjax.planning.stack import HELD_OUT_TASK
 
 POLICY_RUNTIMES = ("onnx", "numpy")
 
@@ -48,7 +49,7 @@ class DeployConfig:
     shaping: ShapingConfig = ShapingConfig()
     rules: safety.SafetyRules = safety.SafetyRules()
     mismatch: Mismatch = Mismatch()
-    task: str | None = None  # the held-out scenes' task; None: the run's own (arm_reach_obstacles for a tracker)
+    task: str | None = None  # the held-out scenes' task; None: the run's own (the stack's for a tracker)
 
     def __post_init__(self) -> None:
         if self.runtime not in POLICY_RUNTIMES:
@@ -76,8 +77,8 @@ def build(run: Run, config: DeployConfig = DeployConfig(), directory: Path | Non
     """The robot side for `run`'s policy on a simulated arm (with `config.mismatch`)."""
     env = run.env
     tracking = env.bank is not None
-    scene_env = envs.make(config.task or ("arm_reach_obstacles" if tracking else run.config["env"]["name"]),
-                          physics=env.config.physics) if (tracking or config.task) else env
+    task_name = config.task or (HELD_OUT_TASK if tracking else None)  # a tracker plays the stack's scenes
+    scene_env = env if task_name is None else envs.make(task_name, physics=env.config.physics)
     planner = _stack_planner(scene_env) if tracking else None
     task = TaskModel(env, planner)
     robot = SimRobot(env.model, config.mismatch, config.controller.servo_dt, env.config.ctrl_dt,
