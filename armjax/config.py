@@ -33,7 +33,7 @@ from hydra.errors import ConfigCompositionException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ValidationError
 
-from armjax import curriculum, envs, parallel, physics, schema, spaces
+from armjax import curriculum, envs, parallel, physics, safety, schema, spaces
 from armjax.curriculum import CurriculumConfig
 from armjax.envs.base import Env
 from armjax.envs.reach import ReachConfig
@@ -105,6 +105,10 @@ class TrainConfig:
     # data-parallel over devices: 'all' (every device of every process) or a
     # count; ppo.num_envs is the whole run's, split evenly over the devices
     devices: Any = "all"
+    # the safety checker's rules (armjax.safety.SafetyRules fields) on every
+    # command the policy gives in training and evaluation, e.g.
+    # 'safety={min_clearance: 0.02}'; null: none
+    safety: Any = None
     distributed: DistributedConfig = dataclasses.field(default_factory=DistributedConfig)
     env: ReachConfig = dataclasses.field(default_factory=_env_node)
     physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
@@ -304,6 +308,7 @@ def validate(cfg: dict) -> None:
     if bad:
         raise ValueError(f"action_space.options {bad} do not apply to {space.get('name')}; valid: {', '.join(valid)} "
                          f"(an option an experiment preset sets is dropped with ~action_space.options.{bad[0]})")
+    safety_rules(cfg)
     devices = cfg.get("devices", "all")
     if devices != "all" and (isinstance(devices, bool) or not isinstance(devices, int) or devices < 1):
         raise ValueError(f"devices={devices!r}: choose 'all' or a count >= 1")
@@ -322,11 +327,25 @@ def ppo_config(cfg: dict) -> PPOConfig:
 
 
 def make_env(cfg: dict, **overrides: Any) -> Env:
-    """The environment `cfg` describes (a composed or saved run config), with `overrides`."""
+    """The environment `cfg` describes (a composed or saved run config), with
+    `overrides`; behind the safety checker where `cfg["safety"]` sets its rules."""
     opts = dict(cfg["env"])
     physics = cfg.get("physics") or {}
     opts.update({k: physics[f] for k, f in (("physics", "backend"), ("constraints", "constraints")) if f in physics})
-    return envs.make(opts.pop("name"), **schema.merge(opts, overrides))
+    env = envs.make(opts.pop("name"), **schema.merge(opts, overrides))
+    rules = safety_rules(cfg)
+    return env if rules is None else safety.SafeEnv(env, rules)
+
+
+def safety_rules(cfg: dict) -> safety.SafetyRules | None:
+    """The checker's rules a config sets (`safety: {...}`), or None."""
+    options = cfg.get("safety")
+    if options is None:
+        return None
+    if not isinstance(options, dict):
+        raise ValueError(f"safety={options!r}: give the checker's rules as a mapping, e.g. "
+                         "'safety={min_clearance: 0.02}', or null")
+    return schema.build(safety.SafetyRules, options, "safety")
 
 
 def build(cfg: Any, devices: int | str | None = None) -> tuple[Env, ActionSpace, Trainer]:

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-from armjax import envs
+from armjax import envs, safety
 from armjax.adapters import GYMNASIUM_IDS, gymnasium_id
-from armjax.config import CONFIG_DIR, PhysicsConfig, TrainConfig, build, compose, ppo_config
+from armjax.config import CONFIG_DIR, PhysicsConfig, TrainConfig, build, compose, make_env, plain, ppo_config, validate
 from armjax.curriculum import CurriculumConfig
 from armjax.envs.reach import ReachConfig
 from armjax.ppo import PPOConfig
@@ -145,3 +145,15 @@ def test_per_backend_settings_follow_the_device_the_physics_runs_on():
     assert per_backend("mujoco", "cpu", "gpu") == "cpu" and per_backend("mjx", "cpu", "gpu") == "gpu"
     # chain runs wherever JAX runs: here, the CPU
     assert per_backend("chain", "cpu", "gpu") == ("cpu" if jax.default_backend() == "cpu" else "gpu")
+
+
+def test_safety_puts_the_checker_on_every_command_and_names_a_bad_rule():
+    cfg = plain(compose(["env=arm_reach_obstacles", "safety={min_clearance: 0.02, on_jump: hold}"]))
+    env = make_env(cfg)
+    assert isinstance(env, safety.SafeEnv) and env.rules.min_clearance == 0.02 and env.rules.on_jump == "hold"
+    assert not isinstance(make_env(plain(compose(["env=arm_reach_obstacles"]))), safety.SafeEnv)
+    for bad, message in (("safety={min_clearence: 0.02}", r"unknown safety option\(s\) \['min_clearence'\]; valid: "),
+                         ("safety={on_jump: explode}", "on_jump='explode': choose one of clamp, scale, hold"),
+                         ("safety=3", "safety=3: give the checker's rules as a mapping")):
+        with pytest.raises(ValueError, match=message):
+            validate(plain(compose(["env=arm_reach_obstacles", bad])))
