@@ -226,6 +226,7 @@ class Controller:
                 events.append(Event(self._since(), "retreat", "no clear path home: holding"))
                 return "stopped"
             events.append(Event(self._since(), "retreat", f"{len(path)} steps home"))
+            self._next = time.perf_counter()  # the arm held still while the planner ran: a fresh schedule
             for target in path:
                 self.shaper.set_target(np.asarray(target))
                 for _ in range(self.ticks):
