@@ -31,6 +31,13 @@ class TrippingChecker:
         return prev_target, Verdict(1 << RULES.index("jump"), RULES.index("jump"))
 
 
+class HalvingChecker:
+    """Fires on every command and lets half of it through: the arm still moves."""
+
+    def check(self, qpos, qvel, prev_target, target, obstacles):
+        return (prev_target + target) / 2, Verdict(1 << RULES.index("jump"), RULES.index("jump"))
+
+
 class GoalPolicy:
     """Steers the commanded targets straight at the scene's goal configuration
     (observation feature `qpos` back to radians): a policy that reaches."""
@@ -205,6 +212,13 @@ def test_nonfinite_or_repeated_trips_stop_then_retreat_home(reach_env, open_scen
     if fault == "checker_trips":
         assert kinds.count("safety:jump") == 3
     np.testing.assert_allclose(robot.true_state().qpos, task_home, atol=0.05)
+
+
+def test_a_checker_that_shortens_commands_never_stops_the_arm(reach_env, open_scenes):
+    ctl, robot, task, policy = _controller(reach_env, checker=HalvingChecker(), trips_to_stop=2)
+    ep = _play(ctl, robot, open_scenes[0], policy)
+    kinds = [e.kind for e in ep.events]
+    assert ep.outcome == "success" and "checker_trips" not in kinds and kinds.count("safety:jump") >= 3
 
 
 def test_bad_controller_settings_name_the_value(reach_env):

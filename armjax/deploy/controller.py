@@ -11,8 +11,9 @@ Faults are handled where they show, each logged with its time:
 
 * an inference slower than its budget: its result is dropped and the last
   safe target held;
-* a non-finite command, or the checker firing `trips_to_stop` policy steps in
-  a row: stop, then retreat to home along a path the planner checks;
+* a non-finite command, or the checker holding the arm (a command cut to no
+  motion at all) `trips_to_stop` policy steps in a row: stop, then retreat to
+  home along a path the planner checks;
 * a lost reading (`read` returns None or raises) or a stale one (its stamp
   does not advance for `stale_ticks` servo ticks): stop;
 * a target out of reach, or a plan that fails: refused before the arm moves.
@@ -40,10 +41,10 @@ class ControllerConfig:
     realtime: bool = True  # pace every tick to the wall clock (False: as fast as it runs, for evaluations)
     inference_budget: float = 0.001  # s: an inference slower than this is an overrun
     stale_ticks: int = 5  # servo ticks without a new reading before it counts as stale
-    trips_to_stop: int = 5  # policy steps in a row with the checker firing before a stop
-    # the rules whose firing counts as a trip (None: every rule); a clamp onto
-    # a joint's range, say, corrects a command without distrusting the policy
-    trip_rules: tuple[str, ...] | None = None
+    # policy steps in a row with the checker holding the arm before a stop: a
+    # command it only shortens or clamps (near an obstacle, at a joint's end)
+    # still moves the arm, one it cuts to nothing leaves it stuck
+    trips_to_stop: int = 5
 
     def __post_init__(self) -> None:
         for name in ("servo_dt", "inference_budget"):
@@ -278,13 +279,10 @@ class Controller:
         fired = verdict.names() if verdict.fired else ()
         if fired:
             events.append(Event(self._since(), f"safety:{fired[0]}", ",".join(fired)))
-        trip_rules = self.config.trip_rules
-        if any(trip_rules is None or rule in trip_rules for rule in fired):
-            cycle.trips += 1
-            if cycle.trips >= self.config.trips_to_stop:
-                raise _Fault("checker_trips", f"the checker fired {cycle.trips} policy steps in a row", retreat=True)
-        else:
-            cycle.trips = 0
+        held = bool(fired) and np.array_equal(safe, cycle.target) and not np.array_equal(target, cycle.target)
+        cycle.trips = cycle.trips + 1 if held else 0
+        if cycle.trips >= self.config.trips_to_stop:
+            raise _Fault("checker_trips", f"the checker held the arm {cycle.trips} policy steps in a row", retreat=True)
         cycle.target = np.asarray(safe, np.float64)
 
     def _commanded_state(self, reading: JointState) -> tuple[np.ndarray, np.ndarray]:

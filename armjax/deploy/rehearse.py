@@ -86,12 +86,8 @@ def build(run: Run, config: DeployConfig = DeployConfig(), directory: Path | Non
     policy = exported_policy(run, config.runtime, directory or Path(run.directory or ".") / "deploy")
     checker = safety.SafetyChecker(env, config.rules)
     shaper = make_shaper(config.shaping, env.config.velocity_limits, config.controller.servo_dt)
-    controls = config.controller
-    if controls.trip_rules is None:  # the rules that correct a command in place do not count towards a stop
-        controls = dataclasses.replace(controls, trip_rules=tuple(r for r in safety.RULES
-                                                                  if config.rules.action(r) != "clamp"))
     cycles: list[dict] = []
-    controller = Controller(robot, task, policy, checker, shaper, controls,
+    controller = Controller(robot, task, policy, checker, shaper, config.controller,
                             retreat=_retreat_planner(scene_env, task.home), log=cycles.append)
     return Rehearsal(controller, robot, task, scene_env, cycles)
 
