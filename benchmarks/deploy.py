@@ -8,7 +8,7 @@ Three sections, each on the same held-out scenes the compiled evaluation plays:
 * parity: the compiled evaluation (`armjax.scenes.evaluate_run`; for a
   tracking policy `armjax.planning.stack.run`, the whole stack) against the
   `Controller` (exported policy, NumPy task model, safety checker, no
-  shaping) run as fast as it goes: success, collisions, and the collisions
+  shaping) run as fast as it goes (no inference deadline): success, collisions, and the collisions
   the controller has that the compiled evaluation does not;
 * shaping: the controller with none / ruckig / exponential shaping: success,
   and the peak acceleration and jerk of the commanded setpoints and of the
@@ -86,10 +86,14 @@ def _compiled(run, episodes: int, track: bool, rules: safety.SafetyRules | None)
     return {k: np.asarray(out[k]) > 0 for k in ("success", "collision")}
 
 
+# as fast as it runs, without the inference deadline: what a wall-clock
+# deadline means is the latency section's, not an evaluation's on a busy host
+FAST = ControllerConfig(realtime=False, inference_budget=1.0)
+
+
 def parity(run, episodes: int, track: bool, directory: Path) -> dict:
     """Compiled evaluation against the controller, no shaping, on the same scenes."""
-    config = rehearse.DeployConfig(shaping=ShapingConfig(kind="none"),
-                                   controller=ControllerConfig(realtime=False))
+    config = rehearse.DeployConfig(shaping=ShapingConfig(kind="none"), controller=FAST)
     r = rehearse.build(run, config, directory)
     plain, checked = _compiled(run, episodes, track, None), _compiled(run, episodes, track, config.rules)
     played, _ = _play_all(r, rehearse.held_out_scenes(r.scene_env, episodes))
@@ -110,7 +114,7 @@ def parity(run, episodes: int, track: bool, directory: Path) -> dict:
 def shaping(run, episodes: int, track: bool, directory: Path) -> list[dict]:
     rows = []
     for kind in ("none", "ruckig", "exponential"):
-        config = rehearse.DeployConfig(shaping=ShapingConfig(kind=kind), controller=ControllerConfig(realtime=False))
+        config = rehearse.DeployConfig(shaping=ShapingConfig(kind=kind), controller=FAST)
         r = rehearse.build(run, config, directory)
         played, worst = _play_all(r, rehearse.held_out_scenes(r.scene_env, episodes), peaks=True)
         doc = rehearse.report(r, played, 0.0)
