@@ -48,6 +48,10 @@ class ControllerConfig:
     # (0.1 s stopped 1.3 % of the stack's held-out scenes that it solves
     # when it goes on), so a stop waits for half a second stuck
     trips_to_stop: int = 25
+    # wait for the next tick by spinning (True) or by sleeping most of the
+    # way: a thread that sleeps between ticks wakes to cold caches and a
+    # descheduled core, and every stage then runs several times slower
+    spin: bool = True
 
     def __post_init__(self) -> None:
         for name in ("servo_dt", "inference_budget"):
@@ -339,7 +343,7 @@ class Controller:
             self.timing.misses[loop] += 1
             self._next = time.perf_counter()  # a late tick starts the schedule again, it does not rush to catch up
             return
-        if remaining > 3e-4:  # sleep most of the way, spin the rest: sleep alone wakes ~0.1 ms late
+        if not self.config.spin and remaining > 3e-4:  # sleep most of the way: sleep alone wakes ~0.1 ms late
             time.sleep(remaining - 3e-4)
         while time.perf_counter() < self._next:
             pass
