@@ -56,40 +56,54 @@ class NumpyGeometry:
     def __init__(self, env: Env):
         self.chain = NumpyChain.from_chain(env.chain)
         self.radius = self.chain.radius
-        self.table_height = env.config.table_height if env.config.table_collision else None
-        self.table_checked = np.asarray(env.scene.table_checked, bool)
         pairs = np.asarray(env.scene.self_pairs, np.intp).reshape(-1, 2)
         self.pair_i, self.pair_j = pairs[:, 0], pairs[:, 1]
+        # a capsule's lowest point clears the table by min(z) - (radius + height);
+        # -inf for the links it does not count (the first sits on it) gives +inf
+        checked = np.asarray(env.scene.table_checked, bool) & bool(env.config.table_collision)
+        self.table_offset = np.where(checked, self.radius + env.config.table_height, -np.inf)
+        self._static: dict[int, tuple] = {}  # id(obstacles) -> (obstacles, segments)
 
     def ee(self, qpos: np.ndarray) -> np.ndarray:
         return self.chain.ee_and_capsules(qpos)[0]
 
+    def _segments(self, obstacles: dict | None) -> tuple:
+        """What a scene's distances need besides the arm's pose, once per
+        obstacle set (a scene's obstacles stay put): each distance's first
+        capsule, the obstacle segments, and the radii to subtract (-inf for
+        an empty slot, so its clearance is +inf)."""
+        held = self._static.get(id(obstacles))
+        if held is not None and held[0] is obstacles:
+            return held[1]
+        i, links = self.pair_i, len(self.radius)
+        first, radii, o_a, o_b = i, self.radius[i] + self.radius[self.pair_j], None, None
+        if obstacles is not None:
+            slots = len(obstacles["active"])
+            first = np.concatenate([i, np.repeat(np.arange(links), slots)])
+            o_a = np.tile(obstacles["center"] - obstacles["half_axis"], (links, 1))
+            o_b = np.tile(obstacles["center"] + obstacles["half_axis"], (links, 1))
+            gap = np.repeat(self.radius, slots) + np.tile(np.asarray(obstacles["radius"], np.float64), links)
+            empty = ~np.tile(np.asarray(obstacles["active"], bool), links)
+            radii = np.concatenate([radii, np.where(empty, -np.inf, gap)])
+        static = (first, radii, o_a, o_b)
+        if len(self._static) > 4:  # a new scene: the last one's sets are done with
+            self._static.clear()
+        self._static[id(obstacles)] = (obstacles, static)
+        return static
+
     def measure(self, qpos: np.ndarray, obstacles: dict | None) -> Measure:
         ee, a, b = self.chain.ee_and_capsules(np.asarray(qpos, np.float64))
         lead, links = a.shape[:-2], a.shape[-2]
-        i, j = self.pair_i, self.pair_j
-        starts, ends, radii = [a[..., i, :]], [b[..., i, :]], [self.radius[i]]
-        others, other_ends, other_radii = [a[..., j, :]], [b[..., j, :]], [self.radius[j]]
+        first, radii, o_a, o_b = self._segments(obstacles)
+        j = self.pair_j
+        other, other_end = a[..., j, :], b[..., j, :]
         if obstacles is not None:
-            slots = len(obstacles["active"])
-            o_a, o_b = obstacles["center"] - obstacles["half_axis"], obstacles["center"] + obstacles["half_axis"]
-            starts.append(np.repeat(a, slots, axis=-2))
-            ends.append(np.repeat(b, slots, axis=-2))
-            radii.append(np.repeat(self.radius, slots))
-            others.append(np.broadcast_to(np.tile(o_a, (links, 1)), lead + (links * slots, 3)))
-            other_ends.append(np.broadcast_to(np.tile(o_b, (links, 1)), lead + (links * slots, 3)))
-            other_radii.append(np.tile(np.asarray(obstacles["radius"], np.float64), links))
-        d = segment_segment_distance_np(*(np.concatenate(x, axis=-2) for x in (starts, ends, others, other_ends)))
-        gap = d - np.concatenate(radii) - np.concatenate(other_radii)
-        pairs, link_slot = gap[..., : len(i)], None
-        if obstacles is not None:
-            link_slot = gap[..., len(i):].reshape(lead + (links, slots))
-            link_slot = np.where(np.asarray(obstacles["active"], bool), link_slot, np.inf)
-        table = np.full(lead, np.inf)
-        if self.table_height is not None:
-            low = np.minimum(a[..., 2], b[..., 2]) - self.radius - self.table_height
-            table = np.where(self.table_checked, low, np.inf).min(axis=-1)
-        return Measure(ee, link_slot, table, pairs)
+            other = np.concatenate([other, np.broadcast_to(o_a, lead + o_a.shape)], axis=-2)
+            other_end = np.concatenate([other_end, np.broadcast_to(o_b, lead + o_b.shape)], axis=-2)
+        gap = segment_segment_distance_np(a[..., first, :], b[..., first, :], other, other_end) - radii
+        link_slot = None if obstacles is None else gap[..., len(j):].reshape(lead + (links, -1))
+        table = (np.minimum(a[..., 2], b[..., 2]) - self.table_offset).min(axis=-1)
+        return Measure(ee, link_slot, table, gap[..., : len(j)])
 
 
 @dataclasses.dataclass(frozen=True)
