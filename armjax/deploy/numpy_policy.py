@@ -273,7 +273,7 @@ class NumpyPolicy:
 class OnnxPolicy:
     """An exported `.onnx` policy in ONNX Runtime on one CPU thread: `policy(obs) -> (nu,)`.
 
-    A single observation runs through buffers bound to the session once
+    A single observation runs through buffers bound to the InferenceSession once
     (I/O binding), so a call copies the observation in and the action out.
     """
 
@@ -295,9 +295,9 @@ class OnnxPolicy:
         binding = self._session.io_binding()
         binding.bind_input(INPUT, "cpu", 0, np.float32, list(x.shape), x.ctypes.data)
         binding.bind_output(OUTPUT, "cpu", 0, np.float32, list(y.shape), y.ctypes.data)
-        self._buffers = (x, y)  # the bound memory: kept alive with the session
+        self._buffers = (x, y)  # the bound memory: kept alive with the InferenceSession
         self._x, self._y = x[0], y[0]
-        # the C session's own call where this onnxruntime has it: the Python
+        # the C InferenceSession's own call where this onnxruntime has it: the Python
         # wrapper's checks cost more than the small graph
         c_session, c_binding = getattr(self._session, "_sess", None), getattr(binding, "_iobinding", None)
         if c_session is not None and c_binding is not None:
