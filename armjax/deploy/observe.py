@@ -15,7 +15,7 @@ costs ~90 us of dispatch alone.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 
