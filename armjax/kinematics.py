@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 from flax import struct
 
+from armjax import clearance
 from armjax.scalars import add as _add, axis_angle as _axis_angle, cos_sin_once, mm as _mm, mul as _mul, mv as _mv
 
 
@@ -232,16 +233,15 @@ def _hinge_terms(axis: np.ndarray, anchor: np.ndarray) -> tuple[np.ndarray, np.n
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class NumpyChain:
-    """`Chain.ee_and_capsules` in NumPy (float64), for code that must not call
-    JAX (the robot-side safety checker). Built once from a `Chain`'s constants:
+    """`Chain.ee_and_capsules` without JAX (float64), for the robot side (the
+    safety checker, the task model). Built once from a `Chain`'s constants:
     each hinge is one 4×4 transform linear in (sin θ, cos θ), welded bodies are
-    folded into the constants, so a call costs a fixed, small number of NumPy
-    operations (their count, not the arrays' size, is what a call costs) for
-    any batch of configurations."""
+    folded into the constants, and `armjax.clearance.chain_points` (compiled)
+    runs the chain for a batch of configurations in a few microseconds."""
 
     angle_index: np.ndarray  # (2 joints,) qpos index of each hinge, twice: sin θ, then sin(θ + π/2) = cos θ
     angle_shift: np.ndarray  # (2 joints,) 0, then π/2
-    joint_parent: tuple[int, ...]  # per hinge: the hinge whose frame it hangs from, -1 the world
+    joint_parent: np.ndarray  # (joints,) per hinge: the hinge whose frame it hangs from, -1 the world
     constant: np.ndarray  # (joints, 4, 4): each hinge's transform is constant + (sin, cos) @ linear
     linear: np.ndarray  # (joints, 2, 16)
     frame_points: np.ndarray  # (joints + 1, m, 4): homogeneous points per frame (the world first), zero-padded
@@ -270,7 +270,7 @@ class NumpyChain:
         bodies = list(chain.capsule_body) * 2 + [chain.site_body]
         local = list(chain.capsule_center - half) + list(chain.capsule_center + half) + [chain.site_pos]
         return cls(angle_index=np.asarray(qadr * 2, np.intp), angle_shift=np.repeat([0.0, np.pi / 2], len(qadr)),
-                   joint_parent=tuple(parents),
+                   joint_parent=np.asarray(parents, np.intp),
                    # E0 + sin E1 + (1 - cos) E2 = (E0 + E2) + sin E1 - cos E2
                    constant=terms[:, 0] + terms[:, 2],
                    linear=np.stack([terms[:, 1], -terms[:, 2]], axis=1).reshape(-1, 2, 16),
@@ -281,25 +281,17 @@ class NumpyChain:
     def points_world(self, qpos: np.ndarray) -> np.ndarray:
         """(..., points, 3) at `qpos` (..., nq): the capsules' starts a0 ... a(n-1), their
         ends b0 ... b(n-1), then the site."""
-        sc = np.sin(np.asarray(qpos, np.float64)[..., self.angle_index] + self.angle_shift)
-        lead, joints = sc.shape[:-1], len(self.joint_parent)
-        coef = np.swapaxes(sc.reshape(lead + (2, joints)), -1, -2)[..., None, :]  # (..., joints, 1, 2)
-        hinge = (coef @ self.linear).reshape(lead + (joints, 4, 4)) + self.constant
-        frames = np.empty(lead + (joints + 1, 4, 4))
-        frames[..., 0, :, :] = _EYE4
-        for j, parent in enumerate(self.joint_parent):
-            np.matmul(frames[..., parent + 1, :, :], hinge[..., j, :, :], out=frames[..., j + 1, :, :])
-        # every frame's points at once: (..., frames, m, 3), then the points' rows
-        world = self.frame_points @ np.swapaxes(frames[..., :3, :], -1, -2)
-        return world.reshape(lead + (-1, 3))[..., self.point_slot, :]
+        q = np.asarray(qpos, np.float64)
+        flat = clearance.chain_points(np.ascontiguousarray(q.reshape(-1, q.shape[-1])), self.angle_index,
+                                      self.angle_shift, self.joint_parent, self.constant, self.linear,
+                                      self.frame_points, self.point_slot)
+        return flat.reshape(q.shape[:-1] + flat.shape[1:])
 
     def ee_and_capsules(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(end effector (..., 3), capsule starts a (..., n, 3), ends b (..., n, 3)), as `Chain.ee_and_capsules`."""
         pts, n = self.points_world(qpos), len(self.radius)
         return pts[..., -1, :], pts[..., :n, :], pts[..., n:2 * n, :]
 
-
-_EYE4 = np.eye(4)
 
 
 def _by_frame(frames: list[int], points: list[np.ndarray], count: int) -> dict[str, np.ndarray]:

@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from armjax import geometry, kinematics
+from armjax import clearance, geometry, kinematics
 from armjax.envs.base import Env, State
 
 Action = Literal["clamp", "scale", "hold"]
@@ -281,6 +281,23 @@ def _keeps(xp: Any, m: Any, thresholds: Any) -> Any:
     return geometry.keeps_clear(m, m[-1], thresholds) | last
 
 
+def _parse_obstacles(obstacles: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`SafetyChecker._obstacles` for one obstacle dict (the env's info["obstacles"] layout)."""
+    if obstacles is None:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+    c, h = np.asarray(obstacles["center"], np.float64), np.asarray(obstacles["half_axis"], np.float64)
+    r, active = np.asarray(obstacles["radius"], np.float64), np.asarray(obstacles["active"], bool)
+    if c.ndim != 2 or c.shape[1] != 3 or h.shape != c.shape or r.shape != c.shape[:1] or active.shape != r.shape:
+        raise ValueError("obstacles: need center and half_axis (slots, 3), radius and active (slots,); got "
+                         f"{c.shape}, {h.shape}, {r.shape}, {active.shape}")
+    # an empty slot's numbers may be anything (NaN too): it is measured as a point at the origin
+    on = active[:, None]
+    start, direction = np.where(on, c - h, 0.0), np.where(on, 2.0 * h, 0.0)
+    if not math.isfinite(start.sum() + direction.sum() + r[active].sum()):
+        raise ValueError("obstacles: an active slot is not finite")
+    return start, direction, np.where(active, r, -np.inf)
+
+
 def _holds(lim: Limits) -> tuple[bool, ...]:
     return tuple(lim.rules.action(r) == "hold" for r in SPACE_RULES)
 
@@ -382,16 +399,16 @@ class SafeEnv(Env):
 
 # --------------------------------------------------------- the robot side
 class SafetyChecker:
-    """The rules on the robot side, in NumPy: built once from the env, then
+    """The rules on the robot side, without JAX: built once from the env, then
     `check(qpos, qvel, prev_target, target, obstacles) -> (safe target, verdict)`
-    per command, with no JAX in the call.
+    per command.
 
-    The verdicts are `check`'s (the tests compare them). A call costs its
-    count of NumPy operations, so the work is cut where the outcome is
-    already known: rules 1-4 are tested at once and applied one by one only
-    from the first that fires; rules 5-6 measure the whole step first, and
-    the ladder of shorter steps only when it breaks one of them; every
-    capsule pair's dot products come from one Gram matrix.
+    The verdicts are `check`'s (the tests compare them). The geometry runs in
+    the compiled kernels of `armjax.clearance`; the rest is a few NumPy calls,
+    cut where the outcome is already known: rules 1-4 are tested at once and
+    applied one by one only from the first that fires; rules 5-6 measure the
+    whole step first, and the ladder of shorter steps only when it breaks one
+    of them.
     """
 
     def __init__(self, env: Env, rules: SafetyRules = SafetyRules()):
@@ -407,71 +424,45 @@ class SafetyChecker:
         # workspace: each point's box shrunk by its radius; table: the checked capsules' ends
         self._box_low = lim.box_low + lim.point_radius[:, None]
         self._box_high = lim.box_high - lim.point_radius[:, None]
-        ends = np.flatnonzero(np.tile(lim.table_checked, 2))
+        # table: the checked capsules' ends (none when the table is not checked)
+        ends = np.flatnonzero(np.tile(lim.table_checked, 2) & (lim.table_height is not None))
         self._table_points = ends
         self._table_offset = np.tile(lim.numpy_chain.radius, 2)[ends] + (lim.table_height or 0.0)
         self._n = n
-        self._layouts: dict[int, dict[str, np.ndarray]] = {}
+        self._layouts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._last_obstacles: tuple = (None, None, None)  # (dict, parsed, pairs)
 
-    def _layout(self, slots: int) -> dict[str, np.ndarray]:
-        """For `slots` obstacles: the pairs to measure (each capsule with each
-        slot, then the checked link pairs) and where their dot products sit in
-        the Gram matrix of the rows [d_arm, d_obs, p_arm, p_obs] (segment
-        direction d, start p)."""
+    def _pairs(self, obstacles: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, ...]:
+        """The segment pairs to measure for these obstacles (each capsule with
+        each slot, then the checked link pairs; `clearance.segment_gaps`'
+        numbering) and each pair's summed radius, once per slot count."""
+        slots, n = len(obstacles[2]), self._n
         if slots not in self._layouts:
-            n = self._n
             pairs = [(c, n + s) for c in range(n) for s in range(slots)] + list(self.limits.self_pairs)
             i, j = (np.asarray(pairs, np.intp).reshape(-1, 2).T if pairs else (np.zeros(0, np.intp),) * 2)
-            rows, o = 2 * (n + slots), n + slots
-            flat = [(u, v) for u, v in ((i, i), (i, j), (j, j), (i, o + i), (i, o + j), (j, o + i), (j, o + j),
-                                        (o + i, o + i), (o + j, o + j), (o + i, o + j))]
-            self._layouts[slots] = {"i": i, "j": j, "split": n * slots,
-                                    "gram": np.concatenate([u * rows + v for u, v in flat])}
-        return self._layouts[slots]
+            self._layouts[slots] = (np.ascontiguousarray(i), np.ascontiguousarray(j))
+        i, j = self._layouts[slots]
+        radius = np.concatenate([self.limits.numpy_chain.radius, obstacles[2]])
+        return i, j, radius[i] + radius[j]
 
     def _obstacles(self, obstacles: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(starts (slots, 3), directions (slots, 3), radii (slots,)); a radius is
-        -inf where a slot is empty (its clearance then inf)."""
-        if obstacles is None:
-            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
-        c, h = np.asarray(obstacles["center"], np.float64), np.asarray(obstacles["half_axis"], np.float64)
-        r, active = np.asarray(obstacles["radius"], np.float64), np.asarray(obstacles["active"], bool)
-        if c.ndim != 2 or c.shape[1] != 3 or h.shape != c.shape or r.shape != c.shape[:1] or active.shape != r.shape:
-            raise ValueError("obstacles: need center and half_axis (slots, 3), radius and active (slots,); got "
-                             f"{c.shape}, {h.shape}, {r.shape}, {active.shape}")
-        # an empty slot's numbers may be anything (NaN too): it is measured as a point at the origin
-        on = active[:, None]
-        start, direction = np.where(on, c - h, 0.0), np.where(on, 2.0 * h, 0.0)
-        if not math.isfinite(start.sum() + direction.sum() + r[active].sum()):
-            raise ValueError("obstacles: an active slot is not finite")
-        return start, direction, np.where(active, r, -np.inf)
+        -inf where a slot is empty (its clearance then inf). Kept for the last
+        obstacle set: a scene's obstacles stay put."""
+        if self._last_obstacles[0] is obstacles and obstacles is not None:
+            return self._last_obstacles[1]
+        parsed = _parse_obstacles(obstacles)
+        self._last_obstacles = (obstacles, parsed, self._pairs(parsed))
+        return parsed
 
     def margins(self, q: np.ndarray, obstacles: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
         """(k, 3): workspace, world and self margins (m) of configurations `q` (k, nq)."""
-        lim, n, (start, direction, r_obs) = self.limits, self._n, obstacles
-        pts = lim.numpy_chain.points_world(q)
-        k, slots = len(q), len(r_obs)
-        out = np.full((k, 3), np.inf)
-        out[:, 0] = np.minimum(pts - self._box_low, self._box_high - pts).min(axis=(1, 2))
-        if lim.table_height is not None:
-            out[:, 1] = (pts[:, self._table_points, 2] - self._table_offset).min(axis=1)
-        layout = self._layout(slots)
-        if not len(layout["i"]):
-            return out
-        rows = np.empty((k, 2 * (n + slots), 3))
-        np.subtract(pts[:, n:2 * n], pts[:, :n], out=rows[:, :n])
-        rows[:, n:n + slots], rows[:, n + slots:2 * n + slots], rows[:, 2 * n + slots:] = direction, pts[:, :n], start
-        gram = (rows @ np.swapaxes(rows, 1, 2)).reshape(k, -1)[:, layout["gram"]].reshape(k, 10, -1)
-        a, b, e, ci, cj, fi, fj, rii, rjj, rij = np.moveaxis(gram, 1, 0)
-        dist = geometry.segment_distance_from_dots(a, b, ci - cj, e, fi - fj, rii + rjj - 2.0 * rij)
-        radius = np.concatenate([lim.numpy_chain.radius, r_obs])
-        gap = dist - (radius[layout["i"]] + radius[layout["j"]])
-        split = layout["split"]
-        if split:
-            out[:, 1] = np.minimum(out[:, 1], gap[:, :split].min(axis=1))
-        if split < gap.shape[1]:
-            out[:, 2] = gap[:, split:].min(axis=1)
-        return out
+        start, direction, _ = obstacles
+        pts = self.limits.numpy_chain.points_world(q)
+        i, j, radius = self._last_obstacles[2] if self._last_obstacles[1] is obstacles else self._pairs(obstacles)
+        gap = clearance.segment_gaps(pts, self._n, start, direction, i, j, radius)
+        return clearance.arm_margins(pts, self._box_low, self._box_high, self._table_points, self._table_offset,
+                                     gap, self._n * len(start))
 
     def _space_rules(self, prev: np.ndarray, x: np.ndarray, obstacles: dict | None) -> tuple[np.ndarray, list]:
         """Rules 5-6: (the command, fired per rule)."""

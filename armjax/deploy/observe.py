@@ -19,8 +19,8 @@ from typing import Callable
 
 import numpy as np
 
+from armjax import clearance
 from armjax.envs.base import Env, State
-from armjax.geometry import segment_segment_distance_np
 from armjax.kinematics import NumpyChain
 
 
@@ -50,8 +50,7 @@ class NumpyGeometry:
     """The env's clearances (`armjax.envs.reach.scene.Scene`) in NumPy: the end
     effector, and the link capsules' distances to the table, the obstacles
     and each other. `measure` makes one forward-kinematics pass and one
-    batched segment-distance call for all of them: on the robot side the cost
-    is the count of NumPy calls, not the size of their arrays."""
+    segment-distance pass for all of them, both compiled (`armjax.clearance`)."""
 
     def __init__(self, env: Env):
         self.chain = NumpyChain.from_chain(env.chain)
@@ -69,41 +68,43 @@ class NumpyGeometry:
 
     def _segments(self, obstacles: dict | None) -> tuple:
         """What a scene's distances need besides the arm's pose, once per
-        obstacle set (a scene's obstacles stay put): each distance's first
-        capsule, the obstacle segments, and the radii to subtract (-inf for
-        an empty slot, so its clearance is +inf)."""
+        obstacle set (a scene's obstacles stay put): the obstacle segments
+        (start, direction), the pairs to measure in `clearance.segment_gaps`'
+        numbering (the checked link pairs, then each link with each slot) and
+        the radii to subtract (-inf for an empty slot, so its clearance is +inf)."""
         held = self._static.get(id(obstacles))
         if held is not None and held[0] is obstacles:
             return held[1]
-        i, links = self.pair_i, len(self.radius)
-        first, radii, o_a, o_b = i, self.radius[i] + self.radius[self.pair_j], None, None
+        links, first, second = len(self.radius), self.pair_i, self.pair_j
+        radii, start, direction = self.radius[first] + self.radius[second], np.zeros((0, 3)), np.zeros((0, 3))
         if obstacles is not None:
-            slots = len(obstacles["active"])
-            first = np.concatenate([i, np.repeat(np.arange(links), slots)])
-            o_a = np.tile(obstacles["center"] - obstacles["half_axis"], (links, 1))
-            o_b = np.tile(obstacles["center"] + obstacles["half_axis"], (links, 1))
+            active = np.asarray(obstacles["active"], bool)
+            slots = len(active)
+            # an empty slot's numbers may be anything: it is measured as a point at the origin
+            half = np.where(active[:, None], np.asarray(obstacles["half_axis"], np.float64), 0.0)
+            start = np.where(active[:, None], np.asarray(obstacles["center"], np.float64), 0.0) - half
+            direction = 2.0 * half
+            first = np.concatenate([first, np.repeat(np.arange(links), slots)])
+            second = np.concatenate([second, links + np.tile(np.arange(slots), links)])
             gap = np.repeat(self.radius, slots) + np.tile(np.asarray(obstacles["radius"], np.float64), links)
-            empty = ~np.tile(np.asarray(obstacles["active"], bool), links)
-            radii = np.concatenate([radii, np.where(empty, -np.inf, gap)])
-        static = (first, radii, o_a, o_b)
+            radii = np.concatenate([radii, np.where(np.tile(active, links), gap, -np.inf)])
+        static = (start, direction, first.astype(np.intp), second.astype(np.intp), radii)
         if len(self._static) > 4:  # a new scene: the last one's sets are done with
             self._static.clear()
         self._static[id(obstacles)] = (obstacles, static)
         return static
 
     def measure(self, qpos: np.ndarray, obstacles: dict | None) -> Measure:
-        ee, a, b = self.chain.ee_and_capsules(np.asarray(qpos, np.float64))
-        lead, links = a.shape[:-2], a.shape[-2]
-        first, radii, o_a, o_b = self._segments(obstacles)
-        j = self.pair_j
-        other, other_end = a[..., j, :], b[..., j, :]
-        if obstacles is not None:
-            other = np.concatenate([other, np.broadcast_to(o_a, lead + o_a.shape)], axis=-2)
-            other_end = np.concatenate([other_end, np.broadcast_to(o_b, lead + o_b.shape)], axis=-2)
-        gap = segment_segment_distance_np(a[..., first, :], b[..., first, :], other, other_end) - radii
-        link_slot = None if obstacles is None else gap[..., len(j):].reshape(lead + (links, -1))
-        table = (np.minimum(a[..., 2], b[..., 2]) - self.table_offset).min(axis=-1)
-        return Measure(ee, link_slot, table, gap[..., : len(j)])
+        q = np.asarray(qpos, np.float64)
+        lead, links = q.shape[:-1], len(self.radius)
+        pts = self.chain.points_world(q.reshape(-1, q.shape[-1]))
+        start, direction, first, second, radii = self._segments(obstacles)
+        gap = clearance.segment_gaps(pts, links, start, direction, first, second, radii).reshape(lead + (-1,))
+        pts = pts.reshape(lead + pts.shape[1:])
+        self_pairs = len(self.pair_i)
+        link_slot = None if obstacles is None else gap[..., self_pairs:].reshape(lead + (links, -1))
+        table = (np.minimum(pts[..., :links, 2], pts[..., links:2 * links, 2]) - self.table_offset).min(axis=-1)
+        return Measure(pts[..., -1, :], link_slot, table, gap[..., :self_pairs])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,6 +149,8 @@ class TaskModel:
         self.radius = float(env.workspace_radius)
         self.home = np.asarray(env.scene.home, np.float64)[: len(self.lo)]
         self.layout = env.observation_layout
+        self.frame_size = max(s.stop for s in self.layout.values())
+        self._frame = np.zeros(self.frame_size)
         self.tracking = env.bank is not None
         if self.tracking and planner is None:
             raise ValueError("a tracking policy needs a planner: its observation holds the plan")
@@ -180,32 +183,52 @@ class TaskModel:
         self._settled = 0
         self._history: list[np.ndarray] = []
         self._measured, self._own_cache = None, {}
+        self._static = self._scene_frame(scene)
         return None
 
     # ---------------------------------------------------------- observation
+    def _scene_frame(self, scene: Scene) -> np.ndarray:
+        """A frame holding the features that stay put for an episode (the
+        target, the obstacles' sizes and which slots are used); 0 elsewhere."""
+        frame, at, r = np.zeros(self.frame_size), self.layout, self.radius
+        frame[at["target"]] = scene.target / r
+        if scene.obstacles is not None:
+            active = np.asarray(scene.obstacles["active"], bool)
+            frame[at["obstacle_half_axis"]] = np.where(active[:, None], scene.obstacles["half_axis"], 0.0).ravel() / r
+            frame[at["obstacle_radius"]] = np.where(active, scene.obstacles["radius"], 0.0) / r
+            frame[at["obstacle_active"]] = active
+            # the obstacle positions relative to the end effector: centre - ee where a slot is used, else 0
+            self._centres = np.where(active[:, None], scene.obstacles["center"], 0.0)
+            self._used = active[:, None].astype(np.float64)
+        return frame
+
     def observe(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, prev_action: np.ndarray,
                 step: int) -> np.ndarray:
         """The policy's observation, as `ArmReach` builds it (newest frame first)."""
-        c, r, scene = self.config, self.radius, self._scene
+        c, r, at, frame = self.config, self.radius, self.layout, self._frame
         q = np.asarray(qpos, np.float64)
         m = self._measure(q)
-        ee = m.ee
-        to_target = scene.target - ee
-        parts = [(q[: len(self.lo)] - self.mid) / self.half, np.tanh(np.asarray(qvel) / c.velocity_obs_scale),
-                 ee / r, scene.target / r, to_target / r, [np.linalg.norm(to_target) / r], prev_action]
+        to_target = self._scene.target - m.ee
+        np.copyto(frame, self._static)
+        frame[at["qpos"]] = (q[: len(self.lo)] - self.mid) / self.half
+        frame[at["qvel"]] = np.tanh(np.asarray(qvel) / c.velocity_obs_scale)
+        frame[at["ee"]] = m.ee / r
+        frame[at["to_target"]] = to_target / r
+        frame[at["distance"]] = np.sqrt(to_target @ to_target) / r
+        frame[at["prev_action"]] = prev_action
         if c.target_fine_scale > 0:
-            parts.append(np.tanh(to_target / c.target_fine_scale))
+            frame[at["to_target_fine"]] = np.tanh(to_target / c.target_fine_scale)
         if c.has_obstacles:
-            parts += self._obstacle_features(m)
+            self._obstacle_features(frame, m)
         if c.self_clearance_obs:
-            parts.append(np.clip(m.self_pairs, 0.0, c.clearance_obs_scale) / c.clearance_obs_scale)
+            frame[at["self_clearance"]] = np.clip(m.self_pairs, 0.0, c.clearance_obs_scale) / c.clearance_obs_scale
         if self.tracking:
-            parts += self._plan_features(np.asarray(ctrl, np.float64), step)
-        frame = np.concatenate([np.ravel(p) for p in parts]).astype(np.float32)
+            self._plan_features(frame, np.asarray(ctrl, np.float64), step)
+        out = frame.astype(np.float32)
         if c.history == 1:
-            return frame
+            return out
         # the env starts an episode's history with copies of its first frame
-        self._history = ([frame] + self._history)[: c.history] if self._history else [frame] * c.history
+        self._history = ([out] + self._history)[: c.history] if self._history else [out] * c.history
         return np.concatenate(self._history)
 
     def _measure(self, qpos: np.ndarray) -> Measure:
@@ -214,30 +237,27 @@ class TaskModel:
             self._measured = (np.array(qpos), self.geometry.measure(qpos, self._scene.obstacles))
         return self._measured[1]
 
-    def _obstacle_features(self, m: Measure) -> list:
-        c, r, obstacles, ee = self.config, self.radius, self._scene.obstacles, m.ee
-        scale = c.clearance_obs_scale
-        per_link = m.link_slot
-        per_slot = per_link.min(axis=0)
+    def _obstacle_features(self, frame: np.ndarray, m: Measure) -> None:
+        at, r, scale = self.layout, self.radius, self.config.clearance_obs_scale
+        per_slot = m.link_slot.min(axis=0)
         nearest = int(np.argmin(per_slot))
-        active = np.asarray(obstacles["active"], bool)
-        rel = np.where(active[:, None], obstacles["center"] - ee, 0.0)
-        parts = [rel.ravel() / r, np.where(active[:, None], obstacles["half_axis"] / r, 0.0).ravel(),
-                 np.where(active, obstacles["radius"] / r, 0.0), active.astype(np.float64), rel[nearest] / r,
-                 [np.clip(per_slot[nearest], 0.0, scale) / scale]]
-        if c.link_clearance_obs:
-            parts.append(np.clip(per_link.min(axis=1), 0.0, scale) / scale)
-        return parts
+        rel = self._centres - m.ee * self._used
+        frame[at["obstacle_position"]] = rel.ravel() / r
+        frame[at["nearest_obstacle"]] = rel[nearest] / r
+        frame[at["clearance"]] = min(max(per_slot[nearest], 0.0), scale) / scale
+        if self.config.link_clearance_obs:
+            frame[at["link_clearance"]] = np.clip(m.link_slot.min(axis=1), 0.0, scale) / scale
 
     def _reference(self, step: int) -> np.ndarray:
         return self._plan[min(step, len(self._plan) - 1)]
 
-    def _plan_features(self, ctrl: np.ndarray, step: int) -> list:
+    def _plan_features(self, frame: np.ndarray, ctrl: np.ndarray, step: int) -> None:
         """`armjax.envs.reach.track.features` for this scene's plan."""
-        out = [np.clip((self._reference(step + k) - ctrl) / (k * self.step_size), -2.0, 2.0)
-               for k in self.config.track_lookahead]
+        plan = frame[self.layout["plan"]].reshape(len(self.config.track_lookahead), -1)
+        for row, k in zip(plan, self.config.track_lookahead):
+            row[:] = np.clip((self._reference(step + k) - ctrl) / (k * self.step_size), -2.0, 2.0)
         length = len(self._plan)
-        return out + [[1.0 - min(step, length) / max(length, 1)]]
+        frame[self.layout["plan_left"]] = 1.0 - min(step, length) / max(length, 1)
 
     # -------------------------------------------------------------- command
     def command(self, ctrl: np.ndarray, action: np.ndarray, step: int) -> np.ndarray:

@@ -1,0 +1,155 @@
+"""The arm's points and capsule clearances on the robot side, compiled with Numba.
+
+The robot-side loop measures one configuration (or a short ladder of them)
+per command: the safety checker and the task model both need the capsules'
+ends and their distances to the table, the obstacles and each other. In
+NumPy that is a few dozen calls of ~1-3 us each, whatever the arrays' size;
+compiled, the whole measurement costs about as much as one of those calls.
+
+Two kernels, over a batch of configurations:
+
+* `chain_points`: forward kinematics of `kinematics.NumpyChain`'s constants
+  (each hinge one 4×4 transform linear in sin θ and cos θ) to the capsules'
+  starts, their ends, then the site;
+* `segment_gaps`: for pairs of segments (an arm capsule, or an obstacle's
+  axis), their distance minus the pair's summed radius, by the clamped steps
+  of `geometry.segment_segment_distance` (s from the unconstrained solution,
+  t for it, s again for the clamped t);
+* `arm_margins`: the safety checker's three margins from both.
+
+Numba is imported and the kernels compiled on first use (cached on disk
+next to this file where it is writable), so `import armjax` and training
+never pay for it.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+_EPS = 1e-9
+
+
+@functools.cache
+def _kernels() -> Any:
+    import numba
+
+    njit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+    @njit
+    def chain_points(q, angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot, out):
+        k, joints = q.shape[0], joint_parent.shape[0]
+        nframe, m = frame_points.shape[0], frame_points.shape[1]
+        frames = np.zeros((joints + 1, 3, 4))
+        hinge = np.empty((4, 4))
+        world = np.empty((nframe * m, 3))
+        for c in range(k):
+            for r in range(3):
+                for s in range(4):
+                    frames[0, r, s] = 1.0 if r == s else 0.0
+            for j in range(joints):
+                sn = np.sin(q[c, angle_index[j]] + angle_shift[j])
+                cs = np.sin(q[c, angle_index[joints + j]] + angle_shift[joints + j])
+                for e in range(16):
+                    hinge[e // 4, e % 4] = constant[j, e // 4, e % 4] + sn * linear[j, 0, e] + cs * linear[j, 1, e]
+                p = joint_parent[j] + 1
+                for r in range(3):
+                    for s in range(4):
+                        acc = 0.0
+                        for t in range(4):
+                            acc += frames[p, r, t] * hinge[t, s]
+                        frames[j + 1, r, s] = acc
+            for f in range(nframe):
+                for i in range(m):
+                    for r in range(3):
+                        acc = 0.0
+                        for t in range(4):
+                            acc += frames[f, r, t] * frame_points[f, i, t]
+                        world[f * m + i, r] = acc
+            for i in range(point_slot.shape[0]):
+                for r in range(3):
+                    out[c, i, r] = world[point_slot[i], r]
+
+    @njit
+    def segment_gaps(points, n, obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, out):
+        # segment s < n: arm capsule s (start points[s], end points[n + s]); s >= n: obstacle s - n
+        k = points.shape[0]
+        p1, d1, p2, d2 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+        for c in range(k):
+            for p in range(pair_i.shape[0]):
+                for seg, start, direction in ((pair_i[p], p1, d1), (pair_j[p], p2, d2)):
+                    for r in range(3):
+                        if seg < n:
+                            start[r] = points[c, seg, r]
+                            direction[r] = points[c, n + seg, r] - points[c, seg, r]
+                        else:
+                            start[r] = obstacle_start[seg - n, r]
+                            direction[r] = obstacle_dir[seg - n, r]
+                a = b = cc = e = f = rr = 0.0
+                for r in range(3):
+                    w = p1[r] - p2[r]
+                    a += d1[r] * d1[r]
+                    b += d1[r] * d2[r]
+                    cc += d1[r] * w
+                    e += d2[r] * d2[r]
+                    f += d2[r] * w
+                    rr += w * w
+                denom = a * e - b * b
+                s = (b * f - cc * e) / max(denom, 1e-9) if denom > 1e-9 else 0.0
+                s = min(max(s, 0.0), 1.0)
+                t = min(max((b * s + f) / max(e, 1e-9), 0.0), 1.0)
+                s = min(max((b * t - cc) / max(a, 1e-9), 0.0), 1.0)
+                # |w + s d1 - t d2|^2 expanded over the dot products
+                sq = rr + s * (s * a + 2.0 * (cc - t * b)) + t * (t * e - 2.0 * f)
+                out[c, p] = np.sqrt(max(sq, 0.0)) - pair_radius[p]
+
+    @njit
+    def arm_margins(points, box_low, box_high, table_index, table_offset, gaps, split, out):
+        inf = np.inf
+        for c in range(points.shape[0]):
+            box = world = own = inf
+            for p in range(points.shape[1]):
+                for r in range(3):
+                    box = min(box, points[c, p, r] - box_low[p, r], box_high[p, r] - points[c, p, r])
+            for t in range(table_index.shape[0]):
+                world = min(world, points[c, table_index[t], 2] - table_offset[t])
+            for g in range(split):
+                world = min(world, gaps[c, g])
+            for g in range(split, gaps.shape[1]):
+                own = min(own, gaps[c, g])
+            out[c, 0], out[c, 1], out[c, 2] = box, world, own
+
+    return chain_points, segment_gaps, arm_margins
+
+
+def chain_points(q: np.ndarray, angle_index: np.ndarray, angle_shift: np.ndarray, joint_parent: np.ndarray,
+                 constant: np.ndarray, linear: np.ndarray, frame_points: np.ndarray,
+                 point_slot: np.ndarray) -> np.ndarray:
+    """(k, points, 3) for configurations q (k, nq), float64; see `kinematics.NumpyChain`."""
+    out = np.empty((q.shape[0], point_slot.shape[0], 3))
+    _kernels()[0](q, angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot, out)
+    return out
+
+
+def segment_gaps(points: np.ndarray, n: int, obstacle_start: np.ndarray, obstacle_dir: np.ndarray,
+                 pair_i: np.ndarray, pair_j: np.ndarray, pair_radius: np.ndarray) -> np.ndarray:
+    """(k, pairs): each pair's segment distance minus `pair_radius` (-inf: +inf).
+
+    points (k, 2n + ..., 3) from `chain_points` (capsule starts, then ends);
+    segment index s < n is arm capsule s, s >= n obstacle s - n (start, direction (slots, 3))."""
+    out = np.empty((points.shape[0], pair_i.shape[0]))
+    _kernels()[1](points, n, obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, out)
+    return out
+
+
+def arm_margins(points: np.ndarray, box_low: np.ndarray, box_high: np.ndarray, table_index: np.ndarray,
+                table_offset: np.ndarray, gaps: np.ndarray, split: int) -> np.ndarray:
+    """(k, 3) per configuration: the workspace margin (every point's least
+    distance inside its box (points, 3)), the world margin (the table under
+    points `table_index`, offset by their radius and the table's height, and
+    gaps[:, :split]) and the self margin (gaps[:, split:]); inf where nothing is measured."""
+    out = np.empty((points.shape[0], 3))
+    _kernels()[2](points, box_low, box_high, table_index, table_offset, gaps, split, out)
+    return out
