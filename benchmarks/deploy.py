@@ -14,8 +14,10 @@ Three sections, each on the same held-out scenes the compiled evaluation plays:
   and the peak acceleration and jerk of the commanded setpoints and of the
   measured joint motion;
 * latency: the controller paced to the wall clock at 50 Hz policy / 500 Hz
-  servo for `--realtime-steps` policy steps (reach policy, and the stack):
-  latency per stage (p50, p99, max) and deadline misses.
+  servo for `--realtime-steps` policy steps (reach policy, and the stack),
+  the simulated arm in a process of its own on its own clock (as a robot
+  runs: `armjax.deploy.remote`): latency per stage (p50, p99, max) and
+  deadline misses.
 
 Writes `benchmarks/results/deploy_<section>-<machine>.json`; with `--adapted runs/<run>` (one
 `python -m armjax deploy adapt` wrote) its before/after table too.
@@ -130,12 +132,15 @@ def shaping(run, episodes: int, track: bool, directory: Path) -> list[dict]:
 def realtime(run, steps: int, track: bool, directory: Path) -> list[dict]:
     """The controller at the wall clock's pace until `steps` policy steps have run:
     one summary row, then one row per loop and stage."""
-    r = rehearse.build(run, rehearse.DeployConfig(), directory)
+    r = rehearse.build(run, rehearse.DeployConfig(robot="process"), directory)
     scene_list = rehearse.held_out_scenes(r.scene_env, 1000)
     played, i = [], 0
-    while r.controller.timing.cycles["policy"] < steps:
-        played.append(rehearse.play(r, scene_list[i % len(scene_list)]))
-        i += 1
+    try:
+        while r.controller.timing.cycles["policy"] < steps:
+            played.append(rehearse.play(r, scene_list[i % len(scene_list)]))
+            i += 1
+    finally:
+        r.close()
     doc = rehearse.report(r, played, 0.0)
     rehearse.print_report(doc)
     policy = "stack" if track else "reach"

@@ -224,6 +224,47 @@ def test_trace_logs_every_tick_and_the_replayer_gives_it_back(model, tmp_path):
     assert replay.stopped
 
 
+def test_a_robot_in_its_own_process_runs_on_its_own_clock(model):
+    """ProcessRobot: the arm moves at the servo rate whether or not it is
+    commanded; a target reaches it through shared memory; stop holds it;
+    faults and the trace come through; close leaves nothing behind."""
+    from multiprocessing.shared_memory import SharedMemory
+
+    from armjax.deploy.remote import ProcessRobot
+
+    with ProcessRobot(model) as r:
+        assert isinstance(r, RobotInterface)
+        r.reset(HOME)
+        first = r.read()
+        time.sleep(0.1)
+        later = r.read()
+        assert later.stamp - first.stamp >= 0.04  # ticking without commands
+        np.testing.assert_allclose(later.qpos, HOME, atol=1e-3)  # at rest, holding the pose
+        target = HOME + STEP
+        deadline = time.perf_counter() + 1.0
+        while time.perf_counter() < deadline:
+            r.command(target)
+            time.sleep(0.002)
+        np.testing.assert_allclose(r.read().qpos, target, atol=5e-3)
+        r.stop()
+        time.sleep(0.05)
+        held = r.read().qpos
+        time.sleep(0.1)
+        np.testing.assert_allclose(r.read().qpos, held, atol=1e-4)
+        r.inject_fault("lost", None)
+        time.sleep(0.01)
+        assert r.read() is None
+        r.inject_fault("raise", None)
+        time.sleep(0.01)
+        with pytest.raises(RobotFault):
+            r.read()
+        r.clear_fault()
+        assert len(r.trace().stamp) >= 100
+        name = r._shm.name
+    with pytest.raises(FileNotFoundError):
+        SharedMemory(name=name)
+
+
 def test_obstacles_and_clearance(model):
     r = _robot(model)
     assert r.clearance() == np.inf

@@ -46,12 +46,15 @@ def run_robot(run: Run, args: argparse.Namespace) -> int:
     """The policy through the robot-side loop on held-out scenes: the report, printed and written."""
     config = rehearse.DeployConfig(runtime=args.runtime, shaping=ShapingConfig(kind=args.shaping),
                                    controller=ControllerConfig(realtime=not args.fast),
-                                   mismatch=args.mismatch)
+                                   mismatch=args.mismatch, robot=args.robot)
     r = rehearse.build(run, config, args.run_dir / "deploy")
     pace = "as fast as it runs" if args.fast else "paced to the wall clock"
     print(f"{run.config['env']['name']} policy {args.run_dir} on the simulated arm "
           f"({adapt.describe(args.mismatch)}), {args.runtime}, shaping {args.shaping}, {pace}")
-    doc = rehearse.rehearse(r, rehearse.held_out_scenes(r.scene_env, args.episodes), args.seconds, log=args.log)
+    try:
+        doc = rehearse.rehearse(r, rehearse.held_out_scenes(r.scene_env, args.episodes), args.seconds, log=args.log)
+    finally:
+        r.close()
     rehearse.print_report(doc)
     if args.json:
         args.json.write_text(json.dumps({"benchmark": "deploy_run", "run": str(args.run_dir), **doc}, indent=2) + "\n")
@@ -60,8 +63,10 @@ def run_robot(run: Run, args: argparse.Namespace) -> int:
 
 def _run_arguments(r: argparse.ArgumentParser) -> None:
     r.add_argument("run_dir", type=Path)
-    r.add_argument("--robot", choices=("sim",), default="sim",
-                   help="sim: MuJoCo C behind RobotInterface (a driver of your own: armjax.deploy.Controller)")
+    r.add_argument("--robot", choices=rehearse.ROBOTS, default="sim",
+                   help="sim: MuJoCo C behind RobotInterface, stepped by the commands; process: the same in a "
+                        "process of its own at the servo rate, as a robot runs (a driver of your own: "
+                        "armjax.deploy.Controller)")
     r.add_argument("--mismatch", type=adapt.mismatch_argument, default=deploy.Mismatch(),
                    help=f"how the simulated arm differs, key=value,...; keys: {', '.join(adapt.MISMATCH_KEYS)}")
     r.add_argument("--seconds", type=float, default=60.0, help="wall time to run episodes for")

@@ -22,6 +22,7 @@ Faults are handled where they show, each logged with its time:
 from __future__ import annotations
 
 import dataclasses
+import gc
 import time
 from typing import Any, Callable, Protocol
 
@@ -52,6 +53,9 @@ class ControllerConfig:
     # way: a thread that sleeps between ticks wakes to cold caches and a
     # descheduled core, and every stage then runs several times slower
     spin: bool = True
+    # no garbage collection inside an episode (collected between episodes): a
+    # full collection stalls the loop for milliseconds
+    gc_pause: bool = True
 
     def __post_init__(self) -> None:
         for name in ("servo_dt", "inference_budget"):
@@ -94,6 +98,7 @@ class Episode:
     min_world_margin: float
     min_self_margin: float
     events: list[Event]
+    longest_hold: int = 0  # the most policy steps in a row the checker held the arm
 
 
 class _Fault(Exception):
@@ -133,7 +138,8 @@ class _Cycle:
     action: np.ndarray  # the action the observation reports as previous
     stamp: float
     unchanged: int = 0  # servo ticks since the reading last advanced
-    trips: int = 0  # policy steps in a row with the checker firing
+    trips: int = 0  # policy steps in a row with the checker holding the arm
+    longest_hold: int = 0  # the longest such run so far
 
 
 class Task(Protocol):
@@ -184,6 +190,16 @@ class Controller:
     # ------------------------------------------------------------- episodes
     def run(self, scene: Any) -> Episode:
         """One episode from where the arm stands: refused, or played to its end."""
+        paused = self.config.gc_pause and gc.isenabled()
+        if paused:
+            gc.disable()
+        try:
+            return self._run(scene)
+        finally:
+            if paused:
+                gc.enable()
+
+    def _run(self, scene: Any) -> Episode:
         self._t0 = time.perf_counter()
         events: list[Event] = []
         refusal = self.task.start(scene)  # planning, where the task plans, happens here: before the arm moves
@@ -208,7 +224,7 @@ class Controller:
                     outcome = "collision" if world < 0 or own < 0 else "success" if success else "timeout"
                     if outcome == "collision":
                         self.robot.stop()
-                    return Episode(outcome, step, dist, *margins, events)
+                    return Episode(outcome, step, dist, *margins, events, cycle.longest_hold)
                 self._policy_cycle(reading, cycle, step, events, start, read)
                 for _ in range(self.ticks - 1):
                     self._servo_tick(cycle)
@@ -223,7 +239,7 @@ class Controller:
         if fault.retreat and self.retreat is not None:
             outcome = self._go_home(cycle, events)
         dist = float("nan")
-        return Episode(outcome, -1, dist, *margins, events)
+        return Episode(outcome, -1, dist, *margins, events, cycle.longest_hold)
 
     def _go_home(self, cycle: _Cycle, events: list[Event]) -> str:
         """Follows the planner's path home; a fault on the way stops the arm there."""
@@ -288,6 +304,7 @@ class Controller:
             events.append(Event(self._since(), f"safety:{fired[0]}", ",".join(fired)))
         held = bool(fired) and np.array_equal(safe, cycle.target) and not np.array_equal(target, cycle.target)
         cycle.trips = cycle.trips + 1 if held else 0
+        cycle.longest_hold = max(cycle.longest_hold, cycle.trips)
         if cycle.trips >= self.config.trips_to_stop:
             raise _Fault("checker_trips", f"the checker held the arm {cycle.trips} policy steps in a row", retreat=True)
         cycle.target = np.asarray(safe, np.float64)

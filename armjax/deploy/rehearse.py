@@ -29,6 +29,7 @@ from armjax.deploy import export
 from armjax.deploy.controller import Controller, ControllerConfig, Episode
 from armjax.deploy.numpy_policy import NumpyPolicy, OnnxPolicy
 from armjax.deploy.observe import Scene, TaskModel, scenes_from_states
+from armjax.deploy.remote import ProcessRobot
 from armjax.deploy.robot import Mismatch, SimRobot
 from armjax.deploy.shaping import ShapingConfig, make_shaper
 from armjax.envs.base import Env, PhysicsState, State
@@ -38,6 +39,9 @@ from armjax.planning.planners import OMPLConfig, plan_trajectory
 from armjax.planning.stack import HELD_OUT_TASK
 
 POLICY_RUNTIMES = ("onnx", "numpy")
+# sim: stepped by the controller's commands, in its process; process: its own
+# process on its own clock, as a robot is (`armjax.deploy.remote`)
+ROBOTS = ("sim", "process")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,19 +54,29 @@ class DeployConfig:
     rules: safety.SafetyRules = safety.SafetyRules()
     mismatch: Mismatch = Mismatch()
     task: str | None = None  # the held-out scenes' task; None: the run's own (the stack's for a tracker)
+    robot: str = "sim"  # one of ROBOTS
 
     def __post_init__(self) -> None:
         if self.runtime not in POLICY_RUNTIMES:
             raise ValueError(f"runtime={self.runtime!r}; choose one of {POLICY_RUNTIMES}")
+        if self.robot not in ROBOTS:
+            raise ValueError(f"robot={self.robot!r}; choose one of {ROBOTS}")
+        if self.robot == "process" and not self.controller.realtime:
+            raise ValueError("robot='process' runs on its own clock: the controller must be realtime too")
 
 
 @dataclasses.dataclass
 class Rehearsal:
     controller: Controller
-    robot: SimRobot
+    robot: SimRobot | ProcessRobot
     task: TaskModel
     scene_env: Env  # the env whose held-out scenes are played
     cycles: list[dict] = dataclasses.field(default_factory=list)  # the controller's log of policy cycles
+
+    def close(self) -> None:
+        """Ends the robot's process, where it has one."""
+        if isinstance(self.robot, ProcessRobot):
+            self.robot.close()
 
 
 def exported_policy(run: Run, runtime: str, directory: Path) -> NumpyPolicy | OnnxPolicy:
@@ -81,8 +95,8 @@ def build(run: Run, config: DeployConfig = DeployConfig(), directory: Path | Non
     scene_env = env if task_name is None else envs.make(task_name, physics=env.config.physics)
     planner = _stack_planner(scene_env) if tracking else None
     task = TaskModel(env, planner)
-    robot = SimRobot(env.model, config.mismatch, config.controller.servo_dt, env.config.ctrl_dt,
-                     realtime=False, seed=0)
+    robot_type = ProcessRobot if config.robot == "process" else functools.partial(SimRobot, realtime=False)
+    robot = robot_type(env.model, config.mismatch, config.controller.servo_dt, env.config.ctrl_dt, seed=0)
     policy = exported_policy(run, config.runtime, directory or Path(run.directory or ".") / "deploy")
     checker = safety.SafetyChecker(env, config.rules)
     shaper = make_shaper(config.shaping, env.config.velocity_limits, config.controller.servo_dt)
@@ -177,6 +191,7 @@ def rehearse(rehearsal: Rehearsal, scenes_: list[Scene], seconds: float | None =
 def _episode_row(e: Episode) -> dict[str, Any]:
     return {"outcome": e.outcome, "steps": e.steps, "final_distance": e.final_distance,
             "min_world_margin": e.min_world_margin, "min_self_margin": e.min_self_margin,
+            "longest_hold": e.longest_hold,
             "events": [dataclasses.asdict(ev) for ev in e.events]}
 
 

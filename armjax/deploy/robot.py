@@ -351,6 +351,11 @@ class SimRobot:
             self._queue.append(q)
             q = self._queue.popleft()
         self.data.ctrl[:] = q
+        self.advance()
+
+    def advance(self) -> None:
+        """One servo period with the servos on the targets they have (a tick
+        without a command: after `stop()`, the hold)."""
         for _ in range(self.substeps):
             mujoco.mj_step(self.model, self.data)
         self._tick += 1
