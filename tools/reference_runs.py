@@ -1,15 +1,16 @@
 """Behaviour-preservation check: three short training runs, compared bit for bit.
 
-    python tools/reference_runs.py record   # writes tests/reference/<name>/{metrics.jsonl,eval.json}
+    python tools/reference_runs.py record   # writes tests/reference/<cpu generation>/<name>/{metrics.jsonl,eval.json}
     python tools/reference_runs.py check    # runs them again and compares every number
 
 Each run is `python train.py <overrides>` on the CPU (MuJoCo C backend) in a
 scratch directory. Timing fields (wall_s, env_steps_per_s) are dropped; every
 other column of the reference must be equal, float for float (columns added
-since are listed, not compared). XLA's CPU code can differ between
-processor models, so the references hold on the machine that recorded them
-(its CPU is stored beside them); record again on a new machine before a
-refactor, then check after it.
+since are listed, not compared). XLA's CPU code differs between processor
+generations, so references are kept per generation
+(tests/reference/<family>-<model>-<isa>/<name>/, the CPU stored beside
+them): `check` compares against this machine's; on a generation without
+any, `record` at the commit before a refactor, then `check` after it.
 """
 
 from __future__ import annotations
@@ -25,7 +26,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from benchmarks.common import cpu_generation, cpu_model  # noqa: E402
 
-REFERENCE = ROOT / "tests" / "reference"
+
+def _generation() -> str:
+    g = cpu_generation()
+    return f"{g['cpu_family']}-{g['cpu_model_number']}-{g['vector_isa']}"
+
+
+REFERENCE = ROOT / "tests" / "reference" / _generation()
 RUNS = {
     "arm_reach": ["env=arm_reach", "total_env_steps=3e5", "seed=0"],
     "arm_reach_obstacles": ["env=arm_reach_obstacles", "total_env_steps=3e5", "seed=0"],
@@ -68,6 +75,11 @@ def main(argv: list[str] | None = None) -> int:
         for name in args.runs:
             got = run(name, Path(scratch))
             ref = REFERENCE / name
+            if args.mode == "check" and not ref.is_dir():
+                print(f"{name}: no reference for this CPU generation ({REFERENCE.name}); record one at the "
+                      "commit before the change, then check", file=sys.stderr)
+                failed += 1
+                continue
             if args.mode == "record":
                 ref.mkdir(parents=True, exist_ok=True)
                 (ref / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in got["metrics"]))
