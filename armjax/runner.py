@@ -15,7 +15,6 @@ import dataclasses
 import datetime
 import json
 import math
-import os
 import shutil
 import signal
 import sys
@@ -29,6 +28,7 @@ import jax
 import numpy as np
 
 from armjax import artifacts, checkpoint, parallel
+from armjax.compile_cache import enable_compile_cache
 from armjax.config import build, plain, ppo_config, validate
 from armjax.envs.base import Env
 from armjax.evaluate import evaluate, jit_evaluation
@@ -52,17 +52,6 @@ class Interrupted(Exception):
 
 class Finished(Exception):
     """`resume=` of a run that has already trained to its end; the message says how to extend it."""
-
-
-def enable_compile_cache(path: str | None) -> None:
-    if not path:
-        return
-    path = os.path.expanduser(path)
-    Path(path).mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", path)
-    # every program, however quick to compile: a second start compiles nothing
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 @dataclasses.dataclass

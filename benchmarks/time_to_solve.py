@@ -29,9 +29,9 @@ import time
 import jax
 
 from armjax import envs, spaces
+from armjax.compile_cache import enable_compile_cache
 from armjax.evaluate import make_actor, rollout_episodes, summarize
 from armjax.ppo import PPOConfig, make_train
-from armjax.runner import enable_compile_cache
 from benchmarks.common import print_table, write_results
 
 

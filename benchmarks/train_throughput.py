@@ -23,9 +23,9 @@ import time
 import jax
 
 from armjax import envs, spaces
+from armjax.compile_cache import enable_compile_cache
 from armjax.config import compose, ppo_config
 from armjax.ppo import PPOConfig, make_train
-from armjax.runner import enable_compile_cache
 from benchmarks.common import print_table, write_results
 from benchmarks.env_throughput import elapsed, env_runner, raw_batch_runner
 

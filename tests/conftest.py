@@ -6,7 +6,8 @@ import jax
 import numpy as np
 import pytest
 
-from armjax import envs, runner
+from armjax import envs
+from armjax.compile_cache import enable_compile_cache
 from armjax.envs.reach import track
 
 
@@ -30,7 +31,7 @@ def compile_cache(tmp_path_factory):
     os.environ["ARMJAX_COMPILE_CACHE"] = str(path)
     # in this process too: a test that compiles what a training (here or in
     # a subprocess) compiled loads it
-    runner.enable_compile_cache(str(path))
+    enable_compile_cache(str(path))
     return str(path)
 
 

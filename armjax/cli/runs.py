@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from armjax.artifacts import Run, load_run, read_config
-from armjax.runner import enable_compile_cache
+from armjax.compile_cache import enable_compile_cache
 
 
 def load(run_dir: Path) -> Run:
