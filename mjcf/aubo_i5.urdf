@@ -174,7 +174,7 @@
       <geometry><cylinder radius="0.04" length="0.02"/></geometry>
     </collision>
   </link>
-  <!-- Home pose (MoveIt SRDF-style group_state, read by armjax.mjcf):
+  <!-- Home pose (MoveIt SRDF-style group_state, read by armjax.urdf):
        elbow bent, flange pointing down, EE ~0.52 m in front at ~0.39 m. -->
   <group_state name="home" group="arm">
     <joint name="joint1" value="0"/>

@@ -11,7 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from armjax.mjcf import MJCF_DIR, ConvertConfig, URDFError, convert_urdf, load_model
+from armjax.mjcf import MJCF_DIR, load_model
+from armjax.urdf import ConvertConfig, URDFError, convert_urdf
 
 REPO = Path(__file__).resolve().parents[1]
 AUBO_URDF = REPO / "mjcf" / "aubo_i5.urdf"

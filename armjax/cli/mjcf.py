@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from armjax.mjcf import ConvertConfig, convert_urdf
+from armjax.urdf import ConvertConfig, convert_urdf
 
 
 def _parser() -> argparse.ArgumentParser:
