@@ -14,6 +14,7 @@ import pytest
 
 from armjax import kinematics, mjcf
 from armjax import self_collision as sc
+from armjax.self_collision import generate
 from armjax.cli import acm as acm_cli
 
 STORED = mjcf.MJCF_DIR / "aubo_i5.acm.json"
@@ -41,11 +42,11 @@ def chain(arm):
 def fresh(arm):
     """A computation with the stored file's seed and sample count."""
     stored = json.loads(STORED.read_text())
-    return sc.compute_acm(arm, samples=stored["samples"], seed=stored["seed"])
+    return generate.compute_acm(arm, samples=stored["samples"], seed=stored["seed"])
 
 
 def test_stored_acm_is_a_fresh_computation(fresh):
-    assert sc.to_json(fresh) == STORED.read_text()
+    assert generate.to_json(fresh) == STORED.read_text()
     assert sc.load_acm(STORED) == fresh
 
 
@@ -74,13 +75,13 @@ def test_rules(fresh, chain):
 def test_never_needs_many_samples(arm):
     """With few samples no pair is skipped as 'never'; with the threshold lowered and
     contact taken far below overlap, pairs that never came that deep are."""
-    small = sc.compute_acm(arm, samples=500, seed=3)
+    small = generate.compute_acm(arm, samples=500, seed=3)
     assert "never" not in small.reasons
     assert small.reasons.count("adjacent") == 5
-    deep = sc.compute_acm(arm, samples=500, seed=3, margin=-0.0999, never_min_samples=0)
+    deep = generate.compute_acm(arm, samples=500, seed=3, margin=-0.0999, never_min_samples=0)
     for reason, contacts, lowest in zip(deep.reasons, deep.contacts, deep.min_clearance):
         if reason == "never":
-            assert contacts == 0 and lowest > sc.NEVER_CLEARANCE + deep.margin
+            assert contacts == 0 and lowest > generate.NEVER_CLEARANCE + deep.margin
     assert "never" in deep.reasons
 
 
@@ -184,7 +185,7 @@ def test_agrees_with_mujoco():
     pairs = sc.all_pairs(len(geoms))
     checked = np.array([r == "checked" for r in acm.reasons])
     adjacent = np.array([r == "adjacent" for r in acm.reasons])
-    qs = np.asarray(sc.sample_configurations(scene, N_CONFIGS, seed=1), np.float64)
+    qs = np.asarray(generate.sample_configurations(scene, N_CONFIGS, seed=1), np.float64)
     ours = np.asarray(jax.jit(jax.vmap(lambda q: sc.pair_clearance(chain.capsules(q), pairs)))(qs))
     contact, dist = _mujoco(_colliding_copy(scene, geoms), geoms, qs)
 
@@ -217,7 +218,7 @@ def test_cli(tmp_path, capsys):
     assert "wrist1_link" in text and "self-colliding" in text and "  T  " in text
     acm = sc.load_acm(out)
     assert acm.samples == 300 and acm.seed == 2
-    assert acm == sc.compute_acm(mjcf.load_model("aubo_i5"), samples=300, seed=2)
+    assert acm == generate.compute_acm(mjcf.load_model("aubo_i5"), samples=300, seed=2)
     for argv, msg in ((["--model", "nope"], "no model"), (["--samples", "0"], "--samples 0")):
         assert acm_cli.main(argv) == 2
         err = capsys.readouterr().err

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 from armjax import mjcf, self_collision
+from armjax.self_collision import generate
 
 PROG = "python -m armjax acm"
 
@@ -66,10 +67,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.seed < 0:
             raise ValueError(f"--seed {args.seed}: must be >= 0")
         model = mjcf.load_model(args.model)
-        acm = self_collision.compute_acm(model, samples=args.samples, seed=args.seed,
-                                         margin=args.margin, always=args.always)
+        acm = generate.compute_acm(model, samples=args.samples, seed=args.seed,
+                                   margin=args.margin, always=args.always)
         if args.write is not None:
-            self_collision.save_acm(acm, args.write)
+            generate.save_acm(acm, args.write)
     except (FileNotFoundError, ValueError, OSError) as e:
         print(f"{PROG}: error: {e}".replace("\n", " "), file=sys.stderr)
         return 2
