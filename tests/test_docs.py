@@ -1,0 +1,53 @@
+"""The documentation: the MkDocs site builds with warnings as errors, and the README stays short and linked."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+README_MAX_LINES = 120
+
+
+def test_site_builds_strict(tmp_path):
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1", "JAX_PLATFORMS": "cpu"}
+    out = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
+    site = tmp_path / "site"
+    config = (site / "configuration" / "index.html").read_text()
+    # the reference is generated: the run's root config and a nested one are there
+    assert "TrainConfig" in config and "env.success_radius" in config
+    assert (site / "benchmarks" / "report" / "index.html").is_file()
+    assert not (site / "hooks").exists()
+
+
+def test_readme_is_short():
+    lines = README.read_text().splitlines()
+    assert len(lines) <= README_MAX_LINES, f"README.md has {len(lines)} lines (at most {README_MAX_LINES})"
+
+
+def test_readme_links_resolve():
+    text = README.read_text()
+    links = re.findall(r"\]\(([^)\s]+)\)", text)
+    assert links, "README.md links to nothing"
+    missing = []
+    for link in links:
+        if re.match(r"^[a-z][a-z0-9+.-]*:", link) or link.startswith("#"):
+            continue  # a URL or an anchor of the README itself
+        path = (ROOT / link.split("#", 1)[0]).resolve()
+        if not path.exists():
+            missing.append(link)
+    assert not missing, f"README.md links to missing files: {missing}"
+
+
+def test_readme_holds_the_ci_test_command():
+    """`.ci/run` runs the README's test command: the two must stay the same text."""
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    marker = next(i for i, line in enumerate(ci) if "README's test command" in line)
+    command = ci[marker + 1].strip()
+    assert command and f"\n{command}\n" in README.read_text()
