@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
+import typing
 import subprocess
 import sys
 from pathlib import Path
@@ -20,8 +22,8 @@ def test_site_builds_strict(tmp_path):
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
     site = tmp_path / "site"
     config = (site / "configuration" / "index.html").read_text()
-    # the reference is generated: the run's root config and a nested one are there
-    assert "TrainConfig" in config and "env.success_radius" in config
+    # the reference is generated: the run's root config and the task's nested settings are there
+    assert "TrainConfig" in config and "<code>env." in config
     assert (site / "benchmarks" / "report" / "index.html").is_file()
     assert not (site / "hooks").exists()
 
@@ -51,3 +53,43 @@ def test_readme_holds_the_ci_test_command():
     marker = next(i for i, line in enumerate(ci) if "README's test command" in line)
     command = ci[marker + 1].strip()
     assert command and f"\n{command}\n" in README.read_text()
+
+
+# a command-line key in the pages: env.success_radius, ppo.hidden, ... (not run.env.config.x, a Python attribute)
+_KEY = re.compile(r"(?<![\w.${])((?:env|ppo|curriculum|physics|distributed|action_space)(?:\.[a-z_][a-z0-9_]*)+)(?![\w()])")
+_FILES = ("py", "md", "yaml", "json")  # curriculum.py, physics.md: file names
+
+
+def _pages() -> list[Path]:
+    return [README, *sorted((ROOT / "docs").rglob("*.md"))]
+
+
+def _unknown_key(key: str) -> str | None:
+    """The first part of `key` that `TrainConfig` lacks, or None if every part is a field."""
+    from armjax.config import TrainConfig
+
+    node: typing.Any = TrainConfig
+    for part in key.split("."):
+        if not dataclasses.is_dataclass(node):
+            return None  # a dict-valued setting (reward_scales, options): its keys are the task's
+        fields = {f.name for f in dataclasses.fields(node)}
+        if part not in fields:
+            return part
+        hint = typing.get_type_hints(node)[part]
+        inner = [a for a in (hint, *typing.get_args(hint)) if dataclasses.is_dataclass(a)]
+        node = inner[0] if inner else None
+    return None
+
+
+def test_pages_name_real_settings():
+    """Every command-line key the README and the pages write is a field of the
+    config (a renamed setting fails here, not in a reader's shell)."""
+    stale = {}
+    for page in _pages():
+        for key in set(_KEY.findall(page.read_text())):
+            if key.rsplit(".", 1)[-1] in _FILES:
+                continue
+            part = _unknown_key(key)
+            if part is not None:
+                stale.setdefault(key, []).append(str(page.relative_to(ROOT)))
+    assert not stale, f"settings the docs name that the config lacks: {stale}"
