@@ -108,16 +108,18 @@ def draw_capsules(env, state, poses: list[np.ndarray], markers: np.ndarray | Non
                 continue
             axis = data.geom_xmat[g].reshape(3, 3)[:, 2] * model.geom_size[g, 1]
             a, b = data.geom_xpos[g] - axis, data.geom_xpos[g] + axis
-            ax.plot(*zip(a, b), lw=model.geom_size[g, 0] * 250, color="0.7", solid_capstyle="round")
-        ax.scatter(*np.asarray(state.info["target"]), color="red", s=30)
+            ax.plot(*zip(a, b), lw=model.geom_size[g, 0] * 400, color="0.6", solid_capstyle="round")
+        ax.scatter(*np.asarray(state.info["target"]), color="tab:green", s=30)
         obs = obstacles_of(state)
         if obs is not None:
             for c, r, act in zip(obs["center"], obs["radius"], obs["active"]):
                 if act:
-                    ax.scatter(*c, color="orange", s=float(r) * 4000, alpha=0.6)
+                    ax.scatter(*c, color="tab:red", s=float(r) * 8000, alpha=0.6)
         if markers is not None:
             ax.scatter(*markers.T, color="tab:blue", s=3)
-        ax.set_xlim(-0.7, 0.7), ax.set_ylim(-0.7, 0.7), ax.set_zlim(0, 1.2)
+        ax.set_xlim(-0.5, 0.5), ax.set_ylim(-0.5, 0.5), ax.set_zlim(0, 0.9)
+        xx, yy = np.meshgrid([-0.5, 0.5], [-0.5, 0.5])
+        ax.plot_surface(xx, yy, np.zeros_like(xx), color="0.85", alpha=0.5)  # the table
         ax.view_init(elev=20, azim=-20)
         ax.set_axis_off()
         fig.canvas.draw()
