@@ -144,7 +144,7 @@ def servo_substeps(timestep: float, servo_dt: float) -> tuple[float, int]:
     the shipped arm, the env's) is longer than the 2 ms servo period, so it is
     shortened to the largest step <= the model's that divides the period
     (2 ms: one step a tick). Never lengthened: the servo gains are designed to
-    be stable at the model's timestep (`armjax.mjcf`), and a shorter step only
+    be stable at the model's timestep (`armjax.urdf`), and a shorter step only
     makes the stiff servos more stable. Against the env, the integrator's
     discretisation then differs slightly; with servo_dt = 0.004 s it is the
     env's to float precision."""
