@@ -157,7 +157,9 @@ def adaptation(adapted: Path) -> list[dict]:
     estimate = ",".join(f"{k}={v:.3g}" for k, v in doc["estimate"].items() if k in ("mass_scale", "latency"))
     return [{"policy": r["policy"], "arm": r["arm"], "success": r["success_rate"], "collision": r["collision_rate"],
              "timeouts": r["timeouts"], "mismatch": adapt.describe(adapt.Mismatch(**doc["mismatch"])),
-             "estimate": estimate, "fine_tune_steps": doc["fine_tune_steps"], "run": r["run"]} for r in doc["rows"]]
+             "estimate": estimate, "fine_tune_steps": doc["fine_tune_steps"],
+             # where the fine-tune ran, when not where the rest did (a GPU, say)
+             "fine_tuned_on": doc.get("fine_tune_machine", "this machine"), "run": r["run"]} for r in doc["rows"]]
 
 
 def main(argv: list[str] | None = None) -> int:
