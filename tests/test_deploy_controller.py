@@ -221,6 +221,46 @@ def test_a_checker_that_shortens_commands_never_stops_the_arm(reach_env, open_sc
     assert ep.outcome == "success" and "checker_trips" not in kinds and kinds.count("safety:jump") >= 3
 
 
+class PlannedTask(TaskModel):
+    """A reach task with a plan: its command for a zero action steps the
+    targets straight at the goal configuration, as a tracking task's follows its plan."""
+
+    goal = None
+
+    def command(self, ctrl, action, step):
+        if not np.any(action):
+            return ctrl + np.clip(self.goal - ctrl, -self.step_size, self.step_size)
+        return super().command(ctrl, action, step)
+
+
+class PlanOnlyChecker:
+    """Holds every command but the plan's next step."""
+
+    def __init__(self, task):
+        self.task = task
+
+    def check(self, qpos, qvel, prev_target, target, obstacles):
+        if np.allclose(target, self.task.command(prev_target, np.zeros_like(target), 0)):
+            return target, Verdict(0, -1)
+        return prev_target, Verdict(1 << RULES.index("jump"), RULES.index("jump"))
+
+
+def test_a_held_command_falls_back_to_the_plan(reach_env, open_scenes):
+    """Where the checker holds the policy's command, the plan's next target is
+    tried instead: the arm follows the plan to the goal, never stopped."""
+    task = PlannedTask(reach_env)
+    robot = SimRobot(reach_env.model, realtime=False)
+    policy = GoalPolicy(task, reach_env)
+    ctl = Controller(robot, task, policy, PlanOnlyChecker(task), NoShaping(reach_env.action_size),
+                     ControllerConfig(realtime=False, trips_to_stop=2))
+    scene = open_scenes[0]
+    task.goal = scene.goal_qpos
+    ep = _play(ctl, robot, scene, policy)
+    kinds = [e.kind for e in ep.events]
+    assert ep.outcome == "success" and "checker_trips" not in kinds and kinds.count("plan_fallback") >= 3
+    assert ep.longest_hold == 0
+
+
 def test_bad_controller_settings_name_the_value(reach_env):
     with pytest.raises(ValueError, match="servo_dt=0.003: the policy period 0.02 s must be a whole number"):
         _controller(reach_env, servo_dt=0.003)

@@ -11,9 +11,12 @@ Faults are handled where they show, each logged with its time:
 
 * an inference slower than its budget: its result is dropped and the last
   safe target held;
-* a non-finite command, or the checker holding the arm (a command cut to no
-  motion at all) `trips_to_stop` policy steps in a row: stop, then retreat to
-  home along a path the planner checks;
+* the checker holding the arm (a command cut to no motion at all): the
+  task's command for a zero action instead where it moves (a tracking
+  policy's plan, the preset safe trajectory), checked again;
+* a non-finite command, or the checker holding the arm `trips_to_stop`
+  policy steps in a row: stop, then retreat to home along a path the
+  planner checks;
 * a lost reading (`read` returns None or raises) or a stale one (its stamp
   does not advance for `stale_ticks` servo ticks): stop;
 * a target out of reach, or a plan that fails: refused before the arm moves.
@@ -86,7 +89,8 @@ class Shaper(Protocol):
 @dataclasses.dataclass(frozen=True)
 class Event:
     t: float  # s since the episode started
-    kind: str  # overrun, nonfinite, checker_trips, lost, stale, refused, plan_failed, retreat, safety:<rule>
+    kind: str  # overrun, nonfinite, checker_trips, lost, stale, refused, plan_failed, retreat, plan_fallback,
+    # safety:<rule>
     detail: str = ""
 
 
@@ -277,7 +281,7 @@ class Controller:
         elif not np.isfinite(action).all():
             raise _Fault("nonfinite", f"policy step {step}: non-finite action", retreat=True)
         else:
-            self._checked(reading, cycle, self.task.command(cycle.target, action, step), events)
+            self._checked(reading, cycle, self.task.command(cycle.target, action, step), step, events)
             cycle.action = np.asarray(action, np.float64)
         t_check = now()
         self.shaper.set_target(cycle.target)
@@ -295,14 +299,27 @@ class Controller:
                       "action": cycle.action.tolist(), "target": cycle.target.tolist(), "setpoint": setpoint.tolist()})
         self._pace("policy")
 
-    def _checked(self, reading: JointState, cycle: _Cycle, target: np.ndarray, events: list[Event]) -> None:
-        """The checker on `target`; its safe targets become the cycle's, and N trips in a row a fault."""
+    def _checked(self, reading: JointState, cycle: _Cycle, target: np.ndarray, step: int,
+                 events: list[Event]) -> None:
+        """The checker on `target`; its safe targets become the cycle's, and N holds in a row a fault.
+
+        Where it holds the arm, the task's own command for a zero action is
+        tried instead: for a tracking policy the plan's next target, a path
+        planned clear of the obstacles (the preset safe trajectory); for a
+        reach policy the current targets, which leave it held."""
         qpos, qvel = self._commanded_state(reading)
         safe, verdict = self.checker.check(qpos, qvel, cycle.target, target, self.task.obstacles)
         fired = verdict.names() if verdict.fired else ()
         if fired:
             events.append(Event(self._since(), f"safety:{fired[0]}", ",".join(fired)))
         held = bool(fired) and np.array_equal(safe, cycle.target) and not np.array_equal(target, cycle.target)
+        if held:
+            planned = self.task.command(cycle.target, np.zeros_like(cycle.action), step)
+            if not np.array_equal(planned, cycle.target):
+                along, _ = self.checker.check(qpos, qvel, cycle.target, planned, self.task.obstacles)
+                if not np.array_equal(along, cycle.target):
+                    safe, held = along, False
+                    events.append(Event(self._since(), "plan_fallback", "held: the plan's next target instead"))
         cycle.trips = cycle.trips + 1 if held else 0
         cycle.longest_hold = max(cycle.longest_hold, cycle.trips)
         if cycle.trips >= self.config.trips_to_stop:
