@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 from flax import serialization
 
-from armjax import checkpoint
+from armjax import checkpoint, envs
 from armjax.config import build
 from armjax.envs.base import Env
 from armjax.normalize import RunningStats
@@ -45,10 +45,11 @@ class Run(NamedTuple):
 
 
 def read_config(run_dir: Path) -> dict:
+    """A run's config.yaml; env settings held flat come back grouped (`armjax.envs.nested`)."""
     path = Path(run_dir) / "config.yaml"
     if not path.exists():
         raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml)")
-    return yaml.safe_load(path.read_text())
+    return envs.nested_run(yaml.safe_load(path.read_text()))
 
 
 def write_config(run_dir: Path, cfg: dict) -> None:

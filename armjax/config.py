@@ -81,9 +81,9 @@ def per_backend(backend: str, cpu_value: Any, accelerator_value: Any) -> Any:
 OmegaConf.register_new_resolver("armjax.per_backend", per_backend, replace=True)
 
 
-def _env_node() -> ReachConfig:
+def _env_node(family: type[ReachConfig] = ReachConfig) -> ReachConfig:
     # the physics group chooses the backend of every task
-    return ReachConfig(physics="${physics.backend}", constraints="${physics.constraints}")  # type: ignore[arg-type]
+    return family(physics="${physics.backend}", constraints="${physics.constraints}")  # type: ignore[arg-type]
 
 
 @dataclasses.dataclass
@@ -110,6 +110,7 @@ class TrainConfig:
     # 'safety={min_clearance: 0.02}'; null: none
     safety: Any = None
     distributed: DistributedConfig = dataclasses.field(default_factory=DistributedConfig)
+    # the task: its family's config (ReachConfig, or a subclass such as ArmTrackConfig)
     env: ReachConfig = dataclasses.field(default_factory=_env_node)
     physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
     action_space: ActionSpaceConfig = dataclasses.field(default_factory=ActionSpaceConfig)
@@ -119,10 +120,27 @@ class TrainConfig:
         default_factory=lambda: PPOConfig(total_env_steps="${total_env_steps}"))  # type: ignore[arg-type]
 
 
-def register() -> None:
-    """The schema and the action spaces (options from their signatures) in Hydra's ConfigStore."""
+def env_class(overrides: list[str]) -> type[ReachConfig]:
+    """The config dataclass of the task `overrides` choose (`env=<task>`, else
+    the default one): its preset's family's (`armjax.envs.FAMILIES`)."""
+    chosen = {o.split("=", 1)[0].lstrip("+~"): o.split("=", 1)[1] for o in overrides if "=" in o}
+    name = chosen.get("env") or _default_env()
+    try:
+        return envs.family(envs.preset(name)).config
+    except ValueError:  # an unknown task: composing names the valid ones
+        return ReachConfig
+
+
+def _default_env() -> str:
+    doc = yaml.safe_load((CONFIG_DIR / "config.yaml").read_text())
+    return next(d["env"] for d in doc["defaults"] if isinstance(d, dict) and "env" in d)
+
+
+def register(env: type[ReachConfig] = ReachConfig) -> None:
+    """The schema, with `env` the task's config dataclass, and the action spaces
+    (options from their signatures) in Hydra's ConfigStore."""
     store = ConfigStore.instance()
-    store.store(name="train_schema", node=_writable(OmegaConf.structured(TrainConfig)))
+    store.store(name="train_schema", node=_writable(OmegaConf.structured(TrainConfig(env=_env_node(env)))))
     for name, factory in spaces.SPACES.items():
         params = list(inspect.signature(factory).parameters.values())[1:]
         options = {p.name: list(p.default) if isinstance(p.default, tuple) else p.default for p in params}
@@ -152,6 +170,7 @@ def check_overrides(overrides: list[str]) -> None:
     """One clear error for a `key=value` override whose key the schema lacks,
     naming the valid keys at that level (Hydra's own message names none)."""
     groups = {o.split("=", 1)[0]: o.split("=", 1)[1] for o in overrides if "=" in o and "." not in o.split("=")[0]}
+    task = env_class(overrides)
     for item in overrides:
         key = item.split("=", 1)[0]
         if key == "ppo.total_env_steps":
@@ -168,12 +187,12 @@ def check_overrides(overrides: list[str]) -> None:
                                      f"{groups.get('action_space', ActionSpaceConfig.name)}: {', '.join(valid) or '(none)'}")
                 break
             if not dataclasses.is_dataclass(node):
-                break  # a dict-valued setting (reward_scales, obs_noise, options): its keys are checked later
+                break  # a dict-valued setting (reward_scales, robust.obs_noise, options): its keys are checked later
             fields = {f.name: f for f in dataclasses.fields(node)}
             if part not in fields:
                 where = ".".join(path[:depth]) or "the top level"
                 raise ValueError(f"unknown option {key}; valid at {where}: {', '.join(fields)}")
-            hint = typing.get_type_hints(node)[part]
+            hint = task if path[:depth + 1] == ["env"] else typing.get_type_hints(node)[part]
             node = hint if dataclasses.is_dataclass(hint) else None
 
 
@@ -186,7 +205,7 @@ def compose(overrides: list[str] | None = None) -> dict:
     if any(o.startswith("resume=") and o != "resume=null" for o in overrides):
         return resume_config(overrides)
     check_overrides(overrides)
-    register()
+    register(env_class(overrides))
     try:
         with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
             cfg = hydra_compose(config_name="config", overrides=with_experiment(overrides))
@@ -238,7 +257,7 @@ def resume_config(overrides: list[str]) -> dict:
     path = Path(run_dir) / "config.yaml"
     if not path.exists():
         raise FileNotFoundError(f"resume={run_dir}: no config.yaml there (not a run directory)")
-    saved = yaml.safe_load(path.read_text())
+    saved = envs.nested_run(yaml.safe_load(path.read_text()))
     flat, changes, differ = _flat(saved), {}, []
     # how this process is launched, not how the run was: distributed.* come from the command line
     launch = dataclasses.asdict(DistributedConfig())

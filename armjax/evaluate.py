@@ -45,7 +45,7 @@ def rollout_episodes(
         states = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
     outcome = _initial_outcome(states, episodes, track_min)
     reach = "reached" in outcome
-    radius = getattr(getattr(env, "config", None), "success_radius", 0.0)
+    radius = getattr(getattr(getattr(env, "config", None), "success", None), "radius", 0.0)
 
     def body(carry, k):
         states, prev = carry

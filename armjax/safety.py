@@ -46,6 +46,7 @@ from flax import struct
 
 from armjax import clearance, geometry, kinematics
 from armjax.envs.base import Env, State
+from armjax.envs.reach import obstacles as obstacles_lib
 
 Action = Literal["clamp", "scale", "hold"]
 RULES = ("nonfinite", "joint_limit", "jump", "velocity", "acceleration", "workspace", "clearance",
@@ -147,7 +148,8 @@ class Limits:
     fractions: np.ndarray
     chain: kinematics.Chain
     numpy_chain: kinematics.NumpyChain
-    scene: Any  # the env's Scene: its clearance functions serve the JAX side
+    scene: Any  # the env's Scene (the table's clearance) and self-collision
+    own: Any  # part (the links'): their clearance functions serve the JAX side
     table_height: float | None  # None: the table is not checked
     table_checked: np.ndarray  # (capsules,) bool
     self_pairs: tuple[tuple[int, int], ...]
@@ -174,7 +176,8 @@ def reach_box(chain: kinematics.Chain) -> tuple[np.ndarray, np.ndarray]:
 
 def resolve(env: Env, rules: SafetyRules = SafetyRules()) -> Limits:
     """The rules' numbers for `env` (an arm env: chain, scene, joint limits)."""
-    missing = [a for a in ("chain", "scene", "joint_low", "joint_high", "config", "model") if not hasattr(env, a)]
+    missing = [a for a in ("chain", "scene", "self_collision", "joint_low", "joint_high", "config", "model")
+               if not hasattr(env, a)]
     if missing:
         raise ValueError(f"the safety rules need an arm env (armjax.envs.reach); {type(env).__name__} has no "
                          f"{', '.join(missing)}")
@@ -198,8 +201,9 @@ def resolve(env: Env, rules: SafetyRules = SafetyRules()) -> Limits:
         point_radius=np.append(np.repeat(fk.radius, 2), 0.0),
         thresholds=np.asarray([0.0, rules.min_clearance, rules.min_self_clearance]),
         fractions=np.asarray(rules.fractions, np.float64), chain=env.chain, numpy_chain=fk, scene=env.scene,
+        own=env.self_collision,
         table_height=float(config.table_height) if config.table_collision else None,
-        table_checked=np.asarray(env.scene.table_checked, bool), self_pairs=tuple(env.scene.self_pairs),
+        table_checked=np.asarray(env.scene.table_checked, bool), self_pairs=tuple(env.self_collision.pairs),
     )
 
 
@@ -312,8 +316,8 @@ def _margins_jax(lim: Limits, q: jax.Array, obstacles: dict | None) -> jax.Array
     if lim.table_height is not None:
         world = jnp.minimum(world, lim.scene.table_clearance(caps))
     if obstacles is not None:
-        world = jnp.minimum(world, jnp.min(lim.scene.slot_clearance(caps, obstacles)))
-    return jnp.stack([inside.min(), world, lim.scene.self_clearance(caps)])
+        world = jnp.minimum(world, jnp.min(obstacles_lib.slot_clearance(caps, obstacles)))
+    return jnp.stack([inside.min(), world, lim.own.clearance(caps)])
 
 
 def check(lim: Limits, qpos: jax.Array, qvel: jax.Array, prev_target: jax.Array, target: jax.Array,
@@ -431,6 +435,8 @@ class SafetyChecker:
         self._n = n
         self._layouts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._last_obstacles: tuple = (None, None, None)  # (dict, parsed, pairs)
+        # the compiled kernels compile at their first call: here, not inside the control loop
+        self.margins(((lim.low + lim.high) / 2)[None], self._obstacles(None))
 
     def _pairs(self, obstacles: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, ...]:
         """The segment pairs to measure for these obstacles (each capsule with

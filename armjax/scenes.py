@@ -127,10 +127,11 @@ def evaluate_run(
     return summarize(out, scenes)
 
 
-# the evaluation conditions of the robustness table: dynamics the policy was
-# not trained on (masses ±30%, two steps of latency, sensor and action noise),
-# and the nominal arm with every sim-to-real option off
-PERTURBED: dict[str, Any] = {
+# the evaluation conditions of the robustness table, as env overrides (the
+# `robust` group): dynamics the policy was not trained on (masses ±30%, two
+# steps of latency, sensor and action noise), and the nominal arm with every
+# sim-to-real option off (the frame history is the run's own)
+PERTURBED: dict[str, Any] = {"robust": {
     "mass_scale": (0.7, 1.3),
     "damping_scale": None,
     "armature_scale": None,
@@ -138,8 +139,8 @@ PERTURBED: dict[str, Any] = {
     "action_delay": (2, 2),
     "action_noise": 0.05,
     "obs_noise": {"qpos": 0.005, "qvel": 0.05, "target": 0.005, "obstacles": 0.005},
-}
-NOMINAL: dict[str, Any] = {
+}}
+NOMINAL: dict[str, Any] = {"robust": {
     "mass_scale": None,
     "damping_scale": None,
     "armature_scale": None,
@@ -147,7 +148,7 @@ NOMINAL: dict[str, Any] = {
     "action_delay": (0, 0),
     "action_noise": 0.0,
     "obs_noise": {"qpos": 0.0, "qvel": 0.0, "target": 0.0, "obstacles": 0.0},
-}
+}}
 
 
 def env_like(run: Run, **overrides: Any) -> Env:

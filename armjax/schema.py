@@ -61,13 +61,22 @@ def _is_tuple(hint: Any) -> bool:
 
 def build(cls: type[T], options: dict, where: str) -> T:
     """`cls` from its defaults with `options` over them (dict fields merge
-    key by key, so `{"reward_scales": {"success": 5}}` changes one scale)."""
+    key by key, so `{"reward_scales": {"success": 5}}` changes one scale;
+    a dataclass field takes a dict of its own fields' changes the same way)."""
+    return _over(cls(), options, where)
+
+
+def _over(defaults: T, options: dict, where: str) -> T:
+    """`defaults` (a dataclass instance) with `options` over it."""
+    cls = type(defaults)
     check_keys(cls, options, where)
     hints = typing.get_type_hints(cls)
-    defaults = cls()
     values = {}
     for k, v in options.items():
         default = getattr(defaults, k)
+        if dataclasses.is_dataclass(default) and isinstance(v, dict):
+            values[k] = _over(default, v, f"{where} {k}")
+            continue
         if isinstance(default, dict) and isinstance(v, dict):
             v = merge(default, v)
         values[k] = _tuples(v, hints[k])
@@ -78,6 +87,8 @@ def as_dict(config: Any) -> dict:
     """A settings dataclass as plain containers (tuples as lists), for YAML."""
 
     def plain(x: Any) -> Any:
+        if dataclasses.is_dataclass(x):
+            return as_dict(x)
         if isinstance(x, (list, tuple)):
             return [plain(v) for v in x]
         if isinstance(x, dict):

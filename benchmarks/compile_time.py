@@ -2,7 +2,7 @@
 the env step's parts.
 
     python benchmarks/compile_time.py                       # arm_reach, physics=chain
-    python benchmarks/compile_time.py --repeats 3 -- physics=chain env.self_guard=null
+    python benchmarks/compile_time.py --repeats 3 -- physics=chain env.self_collision.guard=null
 
 Two tables, every XLA compile timed alone, one after another in one process
 (`train.py` compiles its programs two at a time, so their sum, not their
@@ -68,8 +68,8 @@ def program_rows(overrides: list[str], repeats: int) -> list[dict]:
 def step_rows(overrides: list[str], repeats: int) -> list[dict]:
     variants = {
         "env step (vector_step, lax.scan)": [],
-        "  self-collision guard off": ["env.self_guard=null"],
-        "  and self-collision off": ["env.self_guard=null", "env.self_collision=false"],
+        "  self-collision guard off": ["env.self_collision.guard=null"],
+        "  and self-collision off": ["env.self_collision.guard=null", "env.self_collision.enabled=false"],
     }
     rows = []
     for name, extra in variants.items():

@@ -25,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.common import print_table, write_results
 
 # what defines a set: the scene distribution, the success rule and the time limit
-DISTRIBUTION = ("start_region", "target_region", "workspace_scale", "target_range", "init_noise", "min_obstacles",
-                "max_obstacles", "success_mode", "episode_length", "sample_candidates")
+DISTRIBUTION = ("start_region", "target_region", "workspace_scale", "target_range", "init_noise",
+                "obstacles.min_count", "obstacles.max_count", "success.mode", "episode_length", "sample_candidates")
 SETS = ("arm_reach", "arm_reach_workspace", "arm_reach_obstacles", "arm_reach_obstacles_workspace")
 
 
@@ -34,9 +34,16 @@ def cell(run, policy: str, heldout: str, episodes: int) -> dict | None:
     from armjax import envs, scenes
 
     preset = envs.make_config(heldout)
-    if preset.has_obstacles != run.env.has_obstacles:
+    if preset.obstacles.enabled != run.env.has_obstacles:
         return None  # the policy's observation has no room for (or needs) obstacles
-    env = scenes.env_like(run, **{k: getattr(preset, k) for k in DISTRIBUTION})
+    overrides: dict = {}
+    for path in DISTRIBUTION:  # "success.mode": the success group's mode
+        *groups, leaf = path.split(".")
+        node, value = overrides, preset
+        for group in groups:
+            node, value = node.setdefault(group, {}), getattr(value, group)
+        node[leaf] = getattr(value, leaf)
+    env = scenes.env_like(run, **overrides)
     r = scenes.evaluate_run(run, episodes, env=env)
     return {"policy": policy, "heldout": heldout, "success": r["success_rate"], "reach": r.get("reach_rate"),
             "collision": r["collision_rate"], "table": r.get("collision_table_rate"),

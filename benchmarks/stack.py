@@ -7,7 +7,7 @@
 The three shipped commands, each in a fresh process and timed from outside:
 
     python -m armjax.planning bank --env arm_reach_obstacles_workspace -o <bank> --workers W
-    python train.py env=arm_track_workspace env.track_bank=<bank> seed=S
+    python train.py env=arm_track_workspace env.track.bank=<bank> seed=S
     python -m armjax.planning run <run> --task arm_reach_obstacles_workspace --acceleration 4 --workers W
 
 The bank does not depend on the policy's seed, so it is planned once and its
@@ -39,7 +39,7 @@ GOALS = {"success": 0.95, "collision": 0.01, "wall_s": {"cpu": 3600.0, "gpu": 60
 
 def run_seed(seed: int, bank: Path, bank_s: float, runs_dir: Path, args: argparse.Namespace) -> dict:
     name = f"{TRACK}-seed{seed}"
-    train_s, _ = run_timed([sys.executable, "train.py", f"env={TRACK}", f"env.track_bank={bank}", f"seed={seed}",
+    train_s, _ = run_timed([sys.executable, "train.py", f"env={TRACK}", f"env.track.bank={bank}", f"seed={seed}",
                             f"runs_dir={runs_dir}", f"run_name={name}", "progress=false", "compile_cache=null",
                             *args.overrides], args.timeout, ROOT)
     summary = json.loads((runs_dir / name / "summary.json").read_text())

@@ -8,7 +8,7 @@ import pytest
 
 from armjax import envs
 from armjax.compile_cache import enable_compile_cache
-from armjax.envs.reach import track
+from armjax.envs.track import bank as track
 
 
 def pytest_collection_modifyitems(items):
@@ -46,6 +46,22 @@ def obstacle_env():
 
 
 @pytest.fixture(scope="session")
+def state_at():
+    """`state_at(env, qpos, target)`: a first state of `env` with the arm at
+    rest at `qpos` (its targets there too) and the target moved to `target`."""
+    import jax.numpy as jnp
+
+    def make(env, qpos, target):
+        s = env.reset(jax.random.PRNGKey(0))
+        phys = s.physics.replace(qpos=jnp.asarray(qpos, jnp.float32), ctrl=jnp.asarray(qpos[:6], jnp.float32),
+                                 qvel=jnp.zeros(6))
+        ee = env.chain.ee_pos(phys.qpos)
+        return s.replace(physics=phys, info={**s.info, "target": jnp.asarray(target, jnp.float32), "prev_ee": ee})
+
+    return make
+
+
+@pytest.fixture(scope="session")
 def key():
     return jax.random.PRNGKey(0)
 
@@ -63,4 +79,19 @@ def track_env(tmp_path_factory):
                           "radius": np.full((n, slots), 0.05), "active": np.eye(n, slots, dtype=bool),
                           "capsule": z((n, slots), bool)}}
     file = track.save_bank(tmp_path_factory.mktemp("bank") / "bank.npz", bank)
-    return envs.make("arm_track", physics="mujoco", track_bank=str(file))
+    return envs.make("arm_track", physics="mujoco", track={"bank": str(file)})
+
+
+@pytest.fixture(scope="session")
+def planned(tmp_path_factory):
+    """(env, scenes, bank, stats, bank file): four held-out obstacle scenes
+    planned by the stack (tests/test_stack.py, tests/test_env_track.py: mark a
+    module that uses it `xdist_group("planned")`, so one worker plans them)."""
+    from armjax import scenes as scene_sets
+    from armjax.planning.bank import plan_bank
+
+    env = envs.make("arm_reach_obstacles")
+    scenes = scene_sets.scene_set(env, 4, seed=1)
+    bank, stats = plan_bank(env, scenes, progress=False)
+    path = track.save_bank(tmp_path_factory.mktemp("bank") / "bank.npz", bank)
+    return env, scenes, bank, stats, path

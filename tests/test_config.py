@@ -26,7 +26,7 @@ GROUP_SCHEMA = {"env": ReachConfig, "ppo": PPOConfig, "curriculum": CurriculumCo
 
 def _placeholder_bank(path: Path) -> None:
     """A bank of the right shapes for building arm_track (its scenes are not played)."""
-    from armjax.envs.reach import track
+    from armjax.envs.track import bank as track
 
     n, t, slots = 2, 3, 3
     z = np.zeros
@@ -42,7 +42,8 @@ def test_python_cli_and_gymnasium_build_the_same_task(task, tmp_path, monkeypatc
     gymnasium = pytest.importorskip("gymnasium")
     import armjax.adapters.gymnasium  # noqa: F401 (registers the ids)
 
-    track_bank = envs.make_config(task).track_bank
+    config = envs.make_config(task)
+    track_bank = config.track.bank if config.family == "track" else None
     if track_bank:  # the preset's relative path, from a scratch working directory
         monkeypatch.chdir(tmp_path)
         _placeholder_bank(tmp_path / track_bank)
@@ -63,7 +64,8 @@ def test_every_task_has_a_gymnasium_id_and_an_experiment():
 def test_the_obstacle_task_is_the_trained_one():
     """The definition the published obstacle figures come from."""
     c = envs.make_config("arm_reach_obstacles")
-    assert (c.min_obstacles, c.max_obstacles, c.link_clearance_obs, c.proximity_fade) == (1, 3, True, 0.1)
+    o = c.obstacles
+    assert (o.min_count, o.max_count, o.link_clearance_obs, c.proximity_fade) == (1, 3, True, 0.1)
     assert c.reward_scales["collision"] == -50.0 and c.reward_scales["collision_horizon"] == 1.0
     assert c.reward_scales["proximity"] == -0.5 and c.reward_scales["success"] == 10.0
 
@@ -83,8 +85,14 @@ def test_defaults_live_in_the_dataclasses():
     assert ppo_config(cfg) == PPOConfig()
     env = {k: v for k, v in cfg["env"].items() if k != "physics"}
     preset = yaml.safe_load((CONFIG_DIR / "env" / "arm_reach.yaml").read_text())
+
+    def over(config, changes):  # a group's changes replace its fields one by one
+        return dataclasses.replace(config, **{k: over(getattr(config, k), v)
+                                              if dataclasses.is_dataclass(getattr(config, k)) else v
+                                              for k, v in changes.items()})
+
     # every setting is the dataclass's default but those the preset names
-    assert envs.make_config(env.pop("name"), **env) == dataclasses.replace(ReachConfig(), **preset)
+    assert envs.make_config(env.pop("name"), **env) == over(ReachConfig(), preset)
 
 
 def _check_keys(doc: dict, schema: type, where: str) -> list[str]:
@@ -104,12 +112,16 @@ def _check_keys(doc: dict, schema: type, where: str) -> list[str]:
 @pytest.mark.parametrize("path", sorted(CONFIG_DIR.glob("*/*.yaml")), ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_every_yaml_key_exists_in_its_dataclass(path: Path):
     doc = yaml.safe_load(path.read_text()) or {}
-    assert _check_keys(doc, GROUP_SCHEMA[path.parent.name], str(path.relative_to(CONFIG_DIR))) == []
+    # an env preset's schema is its family's config (arm_track's: ArmTrackConfig)
+    schema = envs.family(envs.preset(path.stem)).config if path.parent.name == "env" else GROUP_SCHEMA[path.parent.name]
+    assert _check_keys(doc, schema, str(path.relative_to(CONFIG_DIR))) == []
 
 
 @pytest.mark.parametrize("override, named", [
     ("ppo.learnin_rate=1", "learning_rate"),
-    ("env.succes_radius=0.1", "success_radius"),
+    ("env.succes_radius=0.1", "success"),
+    ("env.success.radiu=0.1", "radius"),
+    ("env.track.bank=x", "obstacles"),  # arm_reach is of the reach family: no track group
     ("totl_env_steps.x=1", "total_env_steps"),
     ("action_space.options.bins=3", "init_log_std"),
 ])
@@ -119,7 +131,7 @@ def test_unknown_keys_fail_naming_the_valid_ones(override, named):
 
 
 def test_unknown_python_options_fail_naming_the_valid_ones():
-    with pytest.raises(ValueError, match="valid: name, scene"):
+    with pytest.raises(ValueError, match="valid: name, family, scene"):
         envs.make_config("arm_reach", succes_radius=0.1)
     with pytest.raises(ValueError, match="registered: arm_reach"):
         envs.make("arm_reachh")

@@ -13,7 +13,7 @@ from armjax import deploy, envs, scenes, spaces
 from armjax.artifacts import Run
 from armjax.cli import deploy as deploy_cli
 from armjax.deploy import export, numpy_policy
-from armjax.envs.reach import track
+from armjax.envs.track import bank as track
 from armjax.normalize import RunningStats
 from armjax.ppo import PPOConfig, make_train
 
@@ -163,8 +163,8 @@ def test_the_tracking_policy_exports_with_its_plan_features(track_env, tmp_path)
         assert features["plan_left"]["slice"] == [layout["plan_left"].start, track_env.observation_size]
         assert features["plan"]["source"] == features["plan_left"]["source"] == "planner"
         meta = deploy.load_policy(path).meta
-        assert meta["observation"]["constants"]["track_lookahead"] == list(track_env.config.track_lookahead)
-        assert any(s.startswith("track_feedforward") for s in meta["after_action"])
+        assert meta["observation"]["constants"]["track_lookahead"] == list(track_env.config.track.lookahead)
+        assert any(s.startswith("track.feedforward") for s in meta["after_action"])
 
 
 def test_cli_export_writes_and_checks_each_format(space_run, monkeypatch, tmp_path, capsys):

@@ -183,7 +183,7 @@ def test_metrics_are_cut_back_to_the_restored_iteration(copy):
     ("total_env_steps=-1", "total_env_steps=-1.0: must be > 0"),
     ("seed=1.5", "seed=1.5: must be an integer"),
     ("eval_episodes=-3", "eval_episodes=-3: must be >= 0"),
-    ("env.success_radius=0", "env.success_radius=0.0: must be > 0"),
+    ("env.success.radius=0", "env.success.radius=0.0: must be > 0"),
     ("curriculum.threshold=2", "curriculum.threshold=2.0: must be (0, 1]"),
     ("devices=0", "devices=0: choose 'all' or a count"),
     ("env=nope", "env=nope: no such preset; choose one of arm_reach"),

@@ -167,7 +167,7 @@ def test_config_validation_names_the_bad_value():
 def test_short_training_run_improves_return():
     # self-collision off: early exploration folds the wrist often, which
     # slows the first iterations this short run looks at (tests/test_workspace.py covers it)
-    env = envs.make("arm_reach", physics="mujoco", self_collision=False, self_guard=None)
+    env = envs.make("arm_reach", physics="mujoco", self_collision={"enabled": False, "guard": None})
     cfg = PPOConfig(num_envs=512, rollout_length=16, num_epochs=4, num_minibatches=4, total_env_steps=10**9)
     tr = make_train(env, spaces.make("continuous", env), cfg)
     ts = jax.jit(tr.init)(jax.random.PRNGKey(0))

@@ -121,7 +121,7 @@ def test_limits_come_from_the_env(obstacle_env):
     env, lim = obstacle_env, safety.resolve(obstacle_env)
     assert np.allclose(lim.low, np.asarray(env.joint_low) + 0.01) and np.allclose(lim.jump, env.step_size)
     assert np.allclose(lim.velocity, safety.LAG_STEPS * np.asarray(env.config.velocity_limits))
-    assert lim.dt == env.config.ctrl_dt and lim.self_pairs == env.scene.self_pairs
+    assert lim.dt == env.config.ctrl_dt and lim.self_pairs == env.self_collision.pairs
     with pytest.raises(ValueError, match="velocity_limits=.*need 6 values"):
         safety.resolve(env, safety.SafetyRules(velocity_limits=(1.0, 2.0)))
 

@@ -1,26 +1,18 @@
-"""The planner-guided stack: scene banks from Cartesian targets, and the tracking task that plays them."""
+"""The planner-guided stack: scene banks from Cartesian targets, played by
+the tracking task (its env: tests/test_env_track.py)."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from armjax import envs, scenes as scene_sets
-from armjax.envs.reach import track
+from armjax import envs
 from armjax.planning import CheckConfig, Checker, stack
 from armjax.planning.__main__ import main as planning_main
 from armjax.planning.bank import plan_bank
 
-SCENES = 4
-
-
-@pytest.fixture(scope="module")
-def planned(tmp_path_factory):
-    env = envs.make("arm_reach_obstacles")
-    scenes = scene_sets.scene_set(env, SCENES, seed=1)
-    bank, stats = plan_bank(env, scenes, progress=False)
-    path = track.save_bank(tmp_path_factory.mktemp("bank") / "bank.npz", bank)
-    return env, scenes, bank, stats, path
+SCENES = 4  # the `planned` fixture's (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("planned")  # one worker plans them
 
 
 def test_bank_plans_clear_trajectories_to_the_cartesian_targets(planned):
@@ -58,9 +50,9 @@ def _starts(env):
 def test_the_tracking_task_plays_the_bank_and_the_replayed_plan_reaches(planned):
     env, _, bank, _, path = planned
     # the plan replayed as actions: without the preset's feed-forward, which would add it twice
-    tracking = envs.make("arm_track", track_bank=str(path), track_feedforward=False, track_fade=None)
+    tracking = envs.make("arm_track", track={"bank": str(path), "feedforward": False, "fade": None})
     layout = tracking.observation_layout
-    assert layout["plan"].stop - layout["plan"].start == 6 * len(tracking.config.track_lookahead)
+    assert layout["plan"].stop - layout["plan"].start == 6 * len(tracking.config.track.lookahead)
     assert layout["plan_left"].stop == tracking.observation_size
     states = _starts(tracking)
     np.testing.assert_array_equal(np.asarray(states.physics.qpos), bank["start"])
@@ -71,57 +63,6 @@ def test_the_tracking_task_plays_the_bank_and_the_replayed_plan_reaches(planned)
     result = stack.play(tracking, stack.open_loop(tracking, bank), states)
     assert result["collision_rate"] == 0.0 and result["success_rate"] >= 0.75
     assert 0 < result["path_joint_rad_p50"] < 2 * np.linalg.norm(bank["path"][:, -1] - bank["start"], axis=1).max()
-
-
-def test_feedforward_replays_the_plan_with_a_zero_action_and_catches_up_after_a_push(planned):
-    _, _, bank, _, path = planned
-    plain = envs.make("arm_track", track_bank=str(path), track_feedforward=False, track_fade=None)
-    ff = envs.make("arm_track", track_bank=str(path), track_feedforward=True)
-    start = _starts(ff)
-    replay, zero = stack.open_loop(plain, bank), jnp.zeros((SCENES, 6))
-    step_plain, step_ff = jax.jit(jax.vmap(plain.step_episode)), jax.jit(jax.vmap(ff.step_episode))
-    a = b = start
-    for _ in range(10):  # the same commanded targets: the plan's
-        a, b = step_plain(a, replay(a, None)), step_ff(b, zero)
-        np.testing.assert_allclose(np.asarray(b.physics.ctrl), np.asarray(a.physics.ctrl), atol=1e-5)
-    # pushed off the plan at step 3, the zero action steers the targets back onto it
-    pushed = jax.jit(jax.vmap(stack.Pushed(ff, at=3, delta=np.array([0.0, 0.1, -0.1, 0.0, 0.0, 0.0])).step_episode))
-    s = start
-    for _ in range(8):
-        s = pushed(s, zero)
-    on_plan = bank["path"][np.arange(SCENES), 8]
-    np.testing.assert_allclose(np.asarray(s.physics.ctrl), on_plan, atol=1e-5)
-    with pytest.raises(ValueError, match="track_feedforward=true needs a plan to follow"):
-        envs.make("arm_reach_obstacles", track_feedforward=True)
-
-
-def test_after_the_plan_the_policy_share_fades_and_the_targets_rest_on_the_goal(planned):
-    _, _, bank, _, path = planned
-    # a radius too small to end the episode by reaching
-    fade = envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_fade=5, success_radius=1e-4)
-    states = _starts(fade)
-    step, push = jax.jit(jax.vmap(fade.step_episode)), jnp.full((SCENES, 6), 0.5)
-    for _ in range(int(bank["length"].max()) + 5):  # a constant action the whole way
-        states = step(states, push)
-    goal = bank["path"][np.arange(SCENES), bank["length"] - 1]
-    ended = np.asarray(states.info["step"]) == 0  # collided, and reset
-    assert ended.sum() <= 1
-    np.testing.assert_allclose(np.asarray(states.physics.ctrl)[~ended], goal[~ended], atol=1e-5)
-    with pytest.raises(ValueError, match="env.track_fade=0"):
-        envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_fade=0)
-    with pytest.raises(ValueError, match=r"env.track_residual=0.0: must be \(0, 1\]"):
-        envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_residual=0.0)
-
-
-def test_the_policy_share_bounds_how_far_the_targets_leave_the_plan(planned):
-    _, _, bank, _, path = planned
-    half = envs.make("arm_track", track_bank=str(path), track_feedforward=True, track_residual=0.5)
-    states = _starts(half)
-    step, full = jax.jit(jax.vmap(half.step_episode)), jnp.ones((SCENES, 6))
-    for t in range(1, 6):  # the largest action: half a step ahead of the plan, no more
-        states = step(states, full)
-        off = np.abs(np.asarray(states.physics.ctrl) - bank["path"][:, t]) / np.asarray(half.step_size)
-        assert off.max() <= 0.5 + 1e-4
 
 
 def test_a_push_moves_the_joints_and_their_targets_once(planned):
@@ -141,12 +82,9 @@ def test_a_push_moves_the_joints_and_their_targets_once(planned):
     assert int(state.info["step"]) == 5
 
 
-def test_bad_banks_and_arguments_are_clear_errors(tmp_path, capsys):
-    with pytest.raises(FileNotFoundError, match=r"env.track_bank='/nope.npz'.*python -m armjax.planning bank"):
-        envs.make("arm_reach_obstacles", track_bank="/nope.npz")
-    np.savez(tmp_path / "x.npz", start=np.zeros((2, 6)))
-    with pytest.raises(ValueError, match=r"lacks \['goal_qpos', 'length', 'path', 'target'\]"):
-        envs.make("arm_reach_obstacles", track_bank=str(tmp_path / "x.npz"))
+
+
+def test_bad_planning_arguments_are_clear_errors(tmp_path, capsys):
     assert planning_main(["bank", "-o", str(tmp_path / "b.npz"), "--scenes", "0"]) == 2
     assert "--scenes=0: must be >= 1" in capsys.readouterr().err
     assert planning_main(["bank", "-o", str(tmp_path / "b.npz"), "--planner", "Dijkstra"]) == 2

@@ -26,10 +26,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=scenes.HELDOUT_SEED)
     p.add_argument("--stochastic", action="store_true")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="env overrides (YAML values), e.g. mass_scale=[0.7,1.3] action_delay=[2,2]")
+                   help="env overrides (YAML values), e.g. robust.mass_scale=[0.7,1.3] robust.action_delay=[2,2]")
     args = p.parse_args(argv)
 
-    overrides = {k: yaml.safe_load(v) for k, _, v in (item.partition("=") for item in args.set)}
+    overrides: dict = {}
+    for key, _, value in (item.partition("=") for item in args.set):
+        *groups, leaf = key.split(".")  # robust.mass_scale: the robust group's mass_scale
+        node = overrides
+        for group in groups:
+            node = node.setdefault(group, {})
+        node[leaf] = yaml.safe_load(value)
     # stdout carries the JSON alone: whatever the libraries print on the way
     # goes to stderr
     with contextlib.redirect_stdout(sys.stderr):

@@ -332,13 +332,13 @@ def randomised_around(estimate: Mismatch, fit: Sequence[str], spread: float, lat
     sensor noise."""
     if not 0 <= spread < 1 or latency_spread < 0:
         raise ValueError(f"spread={spread} must be in [0, 1) and latency_spread={latency_spread} >= 0")
-    out = [f"env.{k}={_hydra_value([round(getattr(estimate, k) * f, 4) for f in (1 - spread, 1 + spread)])}"
+    out = [f"env.robust.{k}={_hydra_value([round(getattr(estimate, k) * f, 4) for f in (1 - spread, 1 + spread)])}"
            for k in fit]
     lat = int(estimate.latency)
-    out.append(f"env.action_delay=[{max(0, lat - latency_spread)},{lat + latency_spread}]")
+    out.append(f"env.robust.action_delay=[{max(0, lat - latency_spread)},{lat + latency_spread}]")
     for key, field in (("qpos", "qpos_noise"), ("qvel", "qvel_noise")):
         if getattr(estimate, field) > 0:
-            out.append(f"env.obs_noise.{key}={round(getattr(estimate, field), 5)}")
+            out.append(f"env.robust.obs_noise.{key}={round(getattr(estimate, field), 5)}")
     return out
 
 
@@ -373,9 +373,10 @@ def arm_overrides(m: Mismatch) -> dict[str, Any]:
     """The env settings of the arm `m` describes, as fixed dynamics (the
     robustness table's way): every scale at its value, the delay fixed, the
     sensor noise as observation noise, nothing else randomised."""
+    nominal = scenes.NOMINAL["robust"]
     fixed = {k: (None if getattr(m, k) == 1.0 else (getattr(m, k),) * 2) for k in SCALES}
-    noise = {**scenes.NOMINAL["obs_noise"], "qpos": m.qpos_noise, "qvel": m.qvel_noise}
-    return {**scenes.NOMINAL, **fixed, "action_delay": (int(m.latency),) * 2, "obs_noise": noise}
+    noise = {**nominal["obs_noise"], "qpos": m.qpos_noise, "qvel": m.qvel_noise}
+    return {"robust": {**nominal, **fixed, "action_delay": (int(m.latency),) * 2, "obs_noise": noise}}
 
 
 def evaluate(policies: dict[str, Run], mismatch: Mismatch, episodes: int = 1000) -> list[dict[str, Any]]:

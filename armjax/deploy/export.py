@@ -56,6 +56,10 @@ EXACT_SPACES = TABLE_SPACES + BIN_SPACES
 POSE_SPACES = ("cartesian_steps",) + HYBRID_SPACES
 ONNX_ACTIVATIONS = ("tanh", "relu", "elu", "silu")
 OPSET = 17
+# the file format version written: the one opset 17 came with (onnx 1.12),
+# which every onnxruntime since 1.12 reads, not the newest the installed
+# onnx package knows (a robot computer's runtime is often older)
+IR_VERSION = 8
 TOLERANCE = 1e-5  # max |exported - JAX| for spaces whose command is computed
 
 
@@ -421,8 +425,8 @@ def _observation_meta(env: Any) -> dict:
         "clearance_obs_scale": cfg.clearance_obs_scale, "target_fine_scale": cfg.target_fine_scale,
     }
     if "plan" in features:
-        constants["track_lookahead"] = list(cfg.track_lookahead)
-    return {"history": cfg.history, "frame_size": env.frame_size,
+        constants["track_lookahead"] = list(cfg.track.lookahead)
+    return {"history": cfg.robust.history, "frame_size": env.frame_size,
             "frames": "newest first: frame k is observation[k * frame_size:(k + 1) * frame_size]",
             "constants": constants, "features": features}
 
@@ -430,13 +434,14 @@ def _observation_meta(env: Any) -> dict:
 def _after_action(run: Run) -> list[str]:
     """What the simulator did with the action that a driver must do too."""
     cfg, steps = run.env.config, []
-    if getattr(run.env, "bank", None) is not None and cfg.track_feedforward:
-        steps.append("track_feedforward: applied = clip(share * action + clip((plan(t + 1) - q_target) / "
-                     f"action_scale, -1, 1), -1, 1), share = {cfg.track_residual} until the plan's last target, "
-                     f"then falling to 0 over track_fade={cfg.track_fade} steps")
-    if cfg.self_guard is not None:
-        steps.append(f"self_guard: a new q_target that brings two links within {cfg.self_guard} m of each other, "
-                     "and closer than the current targets have them, is not applied")
+    if getattr(run.env, "bank", None) is not None and cfg.track.feedforward:
+        steps.append("track.feedforward: applied = clip(share * action + clip((plan(t + 1) - q_target) / "
+                     f"action_scale, -1, 1), -1, 1), share = {cfg.track.residual} until the plan's last target, "
+                     f"then falling to 0 over track.fade={cfg.track.fade} steps")
+    guard = cfg.self_collision.guard
+    if guard is not None:
+        steps.append(f"self_collision.guard: a new q_target that brings two links within {guard} m of each "
+                     "other, and closer than the current targets have them, is not applied")
     if run.space.name in POSE_SPACES:
         steps.append("the Cartesian decode is linearised at the observed joint angles (the simulator's at the "
                      "commanded targets, which lead them by a step or two while moving)")
@@ -524,7 +529,8 @@ def program_to_onnx(program: Program):
         [helper.make_tensor_value_info(OUTPUT, TensorProto.FLOAT, ["batch", meta["action_size"]])],
         initializer=inits,
     )
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="armjax")
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="armjax",
+                              ir_version=IR_VERSION)
     # the whole metadata as JSON, and the keys a model viewer shows at a glance
     props = {"armjax": json.dumps(meta), "env": meta["env"], "action_space": meta["action_space"],
              "observation_size": str(meta["observation_size"]), "action_size": str(meta["action_size"])}

@@ -47,7 +47,7 @@ class Measure:
 
 
 class NumpyGeometry:
-    """The env's clearances (`armjax.envs.reach.scene.Scene`) in NumPy: the end
+    """The env's clearances (`armjax.envs.reach.world.ArmWorld`) in NumPy: the end
     effector, and the link capsules' distances to the table, the obstacles
     and each other. `measure` makes one forward-kinematics pass and one
     segment-distance pass for all of them, both compiled (`armjax.clearance`)."""
@@ -55,13 +55,15 @@ class NumpyGeometry:
     def __init__(self, env: Env):
         self.chain = NumpyChain.from_chain(env.chain)
         self.radius = self.chain.radius
-        pairs = np.asarray(env.scene.self_pairs, np.intp).reshape(-1, 2)
+        pairs = np.asarray(env.self_collision.pairs, np.intp).reshape(-1, 2)
         self.pair_i, self.pair_j = pairs[:, 0], pairs[:, 1]
         # a capsule's lowest point clears the table by min(z) - (radius + height);
         # -inf for the links it does not count (the first sits on it) gives +inf
         checked = np.asarray(env.scene.table_checked, bool) & bool(env.config.table_collision)
         self.table_offset = np.where(checked, self.radius + env.config.table_height, -np.inf)
         self._static: dict[int, tuple] = {}  # id(obstacles) -> (obstacles, segments)
+        # the compiled kernels compile at their first call: here, not inside the control loop
+        self.measure(np.zeros(env.model.nq), None)
 
     def ee(self, qpos: np.ndarray) -> np.ndarray:
         return self.chain.ee_and_capsules(qpos)[0]
@@ -142,6 +144,11 @@ class TaskModel:
     def __init__(self, env: Env, planner: Planner | None = None):
         c = self.config = env.config
         self.episode_length, self.ctrl_dt = c.episode_length, c.ctrl_dt
+        self.success, self.guard = c.success, c.self_collision.guard
+        self.history = c.robust.history
+        # the optional features, read once (observe runs every policy step)
+        self._obstacle_obs, self._link_obs = c.obstacles.enabled, c.obstacles.link_clearance_obs
+        self._self_obs = c.self_collision.clearance_obs
         self.geometry = NumpyGeometry(env)
         self.lo, self.hi = np.asarray(env.joint_low, np.float64), np.asarray(env.joint_high, np.float64)
         self.mid, self.half = (self.hi + self.lo) / 2, (self.hi - self.lo) / 2
@@ -151,7 +158,8 @@ class TaskModel:
         self.layout = env.observation_layout
         self.frame_size = max(s.stop for s in self.layout.values())
         self._frame = np.zeros(self.frame_size)
-        self.tracking = env.bank is not None
+        self.tracking = getattr(env, "bank", None) is not None  # a task that follows a plan (`ArmTrack`)
+        self.track = c.track if self.tracking else None
         if self.tracking and planner is None:
             raise ValueError("a tracking policy needs a planner: its observation holds the plan")
         self.planner = planner
@@ -218,17 +226,17 @@ class TaskModel:
         frame[at["prev_action"]] = prev_action
         if c.target_fine_scale > 0:
             frame[at["to_target_fine"]] = np.tanh(to_target / c.target_fine_scale)
-        if c.has_obstacles:
+        if self._obstacle_obs:
             self._obstacle_features(frame, m)
-        if c.self_clearance_obs:
+        if self._self_obs:
             frame[at["self_clearance"]] = np.clip(m.self_pairs, 0.0, c.clearance_obs_scale) / c.clearance_obs_scale
         if self.tracking:
             self._plan_features(frame, np.asarray(ctrl, np.float64), step)
         out = frame.astype(np.float32)
-        if c.history == 1:
+        if self.history == 1:
             return out
         # the env starts an episode's history with copies of its first frame
-        self._history = ([out] + self._history)[: c.history] if self._history else [out] * c.history
+        self._history = ([out] + self._history)[: self.history] if self._history else [out] * self.history
         return np.concatenate(self._history)
 
     def _measure(self, qpos: np.ndarray) -> Measure:
@@ -245,16 +253,16 @@ class TaskModel:
         frame[at["obstacle_position"]] = rel.ravel() / r
         frame[at["nearest_obstacle"]] = rel[nearest] / r
         frame[at["clearance"]] = min(max(per_slot[nearest], 0.0), scale) / scale
-        if self.config.link_clearance_obs:
+        if self._link_obs:
             frame[at["link_clearance"]] = np.clip(m.link_slot.min(axis=1), 0.0, scale) / scale
 
     def _reference(self, step: int) -> np.ndarray:
         return self._plan[min(step, len(self._plan) - 1)]
 
     def _plan_features(self, frame: np.ndarray, ctrl: np.ndarray, step: int) -> None:
-        """`armjax.envs.reach.track.features` for this scene's plan."""
-        plan = frame[self.layout["plan"]].reshape(len(self.config.track_lookahead), -1)
-        for row, k in zip(plan, self.config.track_lookahead):
+        """`armjax.envs.track.bank.features` for this scene's plan."""
+        plan = frame[self.layout["plan"]].reshape(len(self.track.lookahead), -1)
+        for row, k in zip(plan, self.track.lookahead):
             row[:] = np.clip((self._reference(step + k) - ctrl) / (k * self.step_size), -2.0, 2.0)
         length = len(self._plan)
         frame[self.layout["plan_left"]] = 1.0 - min(step, length) / max(length, 1)
@@ -262,20 +270,20 @@ class TaskModel:
     # -------------------------------------------------------------- command
     def command(self, ctrl: np.ndarray, action: np.ndarray, step: int) -> np.ndarray:
         """The joint targets `action` leads to from targets `ctrl`, as the env's step makes them."""
-        c = self.config
+        t = self.track
         applied = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
-        if self.tracking and c.track_feedforward:
+        if self.tracking and t.feedforward:
             length = len(self._plan)
-            share = c.track_residual if c.track_fade is None else \
-                c.track_residual * np.clip((length - 1 + c.track_fade - step) / c.track_fade, 0.0, 1.0)
+            share = t.residual if t.fade is None else \
+                t.residual * np.clip((length - 1 + t.fade - step) / t.fade, 0.0, 1.0)
             feedforward = np.clip((self._reference(step + 1) - ctrl) / self.step_size, -1.0, 1.0)
             applied = np.clip(share * applied + feedforward, -1.0, 1.0)
         new = np.clip(ctrl + applied * self.step_size, self.lo, self.hi)
-        if c.self_guard is not None:
+        if self.guard is not None:
             # the env's guard: hold where the new targets bring two links within
             # the margin and closer than the current targets have them
             now, then = self._own(ctrl), self._own(new)
-            if not (then >= c.self_guard or then >= now):
+            if not (then >= self.guard or then >= now):
                 return np.asarray(ctrl, np.float64)
         return new
 
@@ -290,20 +298,20 @@ class TaskModel:
     # -------------------------------------------------------------- outcome
     def judge(self, qpos: np.ndarray, step: int) -> tuple[float, float, float, bool]:
         """(distance to the target, world margin, self margin, success) at a policy step, as the env ends episodes."""
-        c = self.config
+        s = self.success
         m = self._measure(np.asarray(qpos, np.float64))
         ee = m.ee
         dist = float(np.linalg.norm(self._scene.target - ee))
         world, own = float(m.world), float(m.own)
-        speed = float(np.linalg.norm(ee - self._prev_ee)) / c.ctrl_dt
+        speed = float(np.linalg.norm(ee - self._prev_ee)) / self.ctrl_dt
         self._prev_ee = ee
-        reached = dist < c.success_radius and world >= 0 and own >= 0
+        reached = dist < s.radius and world >= 0 and own >= 0
         if step == 0:
             return dist, world, own, False
-        if c.success_mode == "touch":
+        if s.mode == "touch":
             return dist, world, own, reached
-        self._settled = self._settled + 1 if reached and speed <= c.settle_speed else 0
-        return dist, world, own, self._settled >= c.settle_steps
+        self._settled = self._settled + 1 if reached and speed <= s.settle_speed else 0
+        return dist, world, own, self._settled >= s.settle_steps
 
 
 def _reach(env: Env, geometry: NumpyGeometry, lo: np.ndarray, hi: np.ndarray,

@@ -90,7 +90,7 @@ def exported_policy(run: Run, runtime: str, directory: Path) -> NumpyPolicy | On
 def build(run: Run, config: DeployConfig = DeployConfig(), directory: Path | None = None) -> Rehearsal:
     """The robot side for `run`'s policy on a simulated arm (with `config.mismatch`)."""
     env = run.env
-    tracking = env.bank is not None
+    tracking = getattr(env, "bank", None) is not None
     task_name = config.task or (HELD_OUT_TASK if tracking else None)  # a tracker plays the stack's scenes
     scene_env = env if task_name is None else envs.make(task_name, physics=env.config.physics)
     planner = _stack_planner(scene_env) if tracking else None

@@ -1,25 +1,37 @@
 """Environment registry: `armjax.envs.make("arm_reach", **overrides)`.
 
 A task is a preset in `armjax/configs/env/<name>.yaml`: the changes it makes
-to its config dataclass's defaults (a preset may build on another through
-its `defaults` list, as in Hydra). `python train.py env=<name>` composes the
-same files, so the Python API and the command line build the same task.
+to its family's config dataclass's defaults (a preset may build on another
+through its `defaults` list, as in Hydra). Its `family` (default "reach")
+picks the config dataclass and the environment class from `FAMILIES`.
+`python train.py env=<name>` composes the same files, so the Python API and
+the command line build the same task.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import yaml
 
 from armjax import schema
 from armjax.envs.base import Env, PhysicsState, State
+from armjax.envs.migrate import FLAT_KEYS, nested, nested_run
 from armjax.envs.reach import ArmReach, ReachConfig
+from armjax.envs.track import ArmTrack, ArmTrackConfig
 
 PRESET_DIR = Path(__file__).resolve().parents[1] / "configs" / "env"
-# task family -> (config dataclass, environment); every preset is a reach task
-FAMILIES: dict[str, tuple[type, Callable[[Any], Env]]] = {"reach": (ReachConfig, ArmReach)}
+
+
+class Family(NamedTuple):
+    """A task family: its config dataclass and the environment built from it."""
+
+    config: type
+    env: Callable[[Any], Env]
+
+
+FAMILIES: dict[str, Family] = {"reach": Family(ReachConfig, ArmReach), "track": Family(ArmTrackConfig, ArmTrack)}
 
 
 def names() -> tuple[str, ...]:
@@ -40,15 +52,25 @@ def preset(name: str) -> dict:
     return schema.merge(base, doc)
 
 
+def family(options: dict) -> Family:
+    """The family a preset's (or a saved run's) env settings name."""
+    name = options.get("family", ReachConfig.FAMILY)
+    if name not in FAMILIES:
+        raise ValueError(f"env.family={name!r}; choose one of {', '.join(FAMILIES)}")
+    return FAMILIES[name]
+
+
 def make_config(name: str, **overrides: Any) -> ReachConfig:
     """The named task's config with `overrides` over it (dict fields merge key by key)."""
     options = schema.merge(preset(name), overrides)
-    return schema.build(FAMILIES["reach"][0], options, f"environment {name!r}")
+    return schema.build(family(options).config, options, f"environment {name!r}")
 
 
 def make(name: str, **overrides: Any) -> Env:
     """Builds a registered environment, e.g. `make("arm_reach", physics="mjx")`."""
-    return FAMILIES["reach"][1](make_config(name, **overrides))
+    config = make_config(name, **overrides)
+    return FAMILIES[config.family].env(config)
 
 
-__all__ = ["ArmReach", "Env", "PhysicsState", "ReachConfig", "State", "make", "make_config", "names", "preset"]
+__all__ = ["FAMILIES", "FLAT_KEYS", "ArmReach", "ArmTrack", "ArmTrackConfig", "Env", "Family", "PhysicsState",
+           "ReachConfig", "State", "family", "make", "make_config", "names", "nested", "nested_run", "preset"]

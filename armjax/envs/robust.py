@@ -1,7 +1,8 @@
 """The sim-to-real gap for the reach tasks: randomized dynamics, late and noisy
 actions, noisy observations, stacked observation history.
 
-Pure helpers used by `armjax.envs.reach.ArmReach`; everything is drawn per
+Pure helpers of `armjax.envs.reach.sim_to_real.SimToReal` and checks of
+`RobustConfig`'s values; everything is drawn per
 episode at reset (dynamics, delay) or per step (noise) from keys the episode
 carries, so a rollout is still a pure function of its keys.
 
@@ -19,12 +20,13 @@ import jax
 import jax.numpy as jnp
 import mujoco
 
-# config field -> what it scales
+# the config fields of randomized dynamics
 DYNAMICS_OPTIONS = ("mass_scale", "damping_scale", "armature_scale", "gain_scale")
 OBS_NOISE_KEYS = ("qpos", "qvel", "target", "obstacles")
 
 
-def _check_range(name: str, r: Any) -> tuple[float, float] | None:
+def check_range(name: str, r: Any) -> tuple[float, float] | None:
+    """A multiplier range [lo, hi] as floats (None: not randomized)."""
     if r is None:
         return None
     r = tuple(float(x) for x in r)
@@ -37,7 +39,7 @@ class Dynamics:
     """Per-episode model fields for the randomizations a config switches on."""
 
     def __init__(self, model: mujoco.MjModel, config: Any):
-        self.ranges = {k: _check_range(k, getattr(config, k)) for k in DYNAMICS_OPTIONS}
+        self.ranges = {k: check_range(k, getattr(config, k)) for k in DYNAMICS_OPTIONS}
         # only bodies moved by a joint (the links) have their mass randomized;
         # the world and the obstacle mocap bodies keep theirs
         self._links = jnp.asarray(model.body_dofnum > 0)
@@ -90,9 +92,10 @@ class Dynamics:
 
 
 def check_delay(delay: Any) -> tuple[int, int]:
+    """The delay range [lo, hi] in control steps, as ints."""
     lo, hi = (int(x) for x in delay)
     if not 0 <= lo <= hi:
-        raise ValueError(f"action_delay={[lo, hi]}: need 0 <= lo <= hi")
+        raise ValueError(f"env.robust.action_delay={[lo, hi]}: need 0 <= lo <= hi")
     return lo, hi
 
 
@@ -109,13 +112,14 @@ def delay_action(
 
 
 def check_obs_noise(noise: Any) -> dict[str, float]:
+    """Every observation-noise std (0 for those `noise` leaves out)."""
     noise = dict(noise or {})
     bad = sorted(set(noise) - set(OBS_NOISE_KEYS))
     if bad:
-        raise ValueError(f"unknown obs_noise key(s) {bad}; valid: {', '.join(OBS_NOISE_KEYS)}")
+        raise ValueError(f"unknown env.robust.obs_noise key(s) {bad}; valid: {', '.join(OBS_NOISE_KEYS)}")
     out = {k: float(noise.get(k, 0.0)) for k in OBS_NOISE_KEYS}
     if any(v < 0 for v in out.values()):
-        raise ValueError(f"obs_noise must be >= 0, got {out}")
+        raise ValueError(f"env.robust.obs_noise must be >= 0, got {out}")
     return out
 
 

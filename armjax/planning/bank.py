@@ -3,7 +3,7 @@
 For each scene (start, Cartesian target, obstacles): IK gives collision-free
 goal configurations (`ik`), OMPL plans to the nearest of them (`planners`),
 the path is smoothed and timed by TOPP-RA (`trajectory`), and the timed joint
-targets are stored per control step (`armjax/envs/reach/track.py` plays
+targets are stored per control step (`armjax/envs/track/` plays
 them). Training samples a bank inside the compiled loop, so it never waits on
 the planner; the held-out evaluation plans the held-out scenes the same way.
 

@@ -18,7 +18,7 @@ import numpy as np
 from armjax import envs, scenes
 from armjax.artifacts import load_run
 from armjax.envs.base import Env, State
-from armjax.envs.reach import track
+from armjax.envs.track import bank as track
 from armjax.evaluate import make_actor, rollout_episodes
 from armjax.planning.bank import BankConfig, BankStats, plan_bank, select
 from armjax.planning.planners import OMPLConfig
@@ -44,12 +44,13 @@ def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: Ba
 
 def held_out(env: Env, n: int, hard: bool) -> State:
     """The held-out obstacle scenes; `hard`: scenes whose obstacles are placed
-    on the end effector's straight line to the target (`obstacle_path_offset`
+    on the end effector's straight line to the target (`obstacles.path_offset`
     0), kept where they also cut the straight joint-space line from start to
     goal configuration."""
     if not hard:
         return scenes.scene_set(env, n)
-    env = type(env)(dataclasses.replace(env.config, obstacle_path_offset=0.0))
+    obstacles = dataclasses.replace(env.config.obstacles, path_offset=0.0)
+    env = type(env)(dataclasses.replace(env.config, obstacles=obstacles))
     pool = scenes.scene_set(env, 4 * n)
     blocked = np.asarray(jax.vmap(lambda s: straight_blocked(env, s))(pool))
     keep = np.nonzero(blocked)[0][:n]
@@ -111,7 +112,8 @@ class Pushed:
 def tracking_states(run_env: Env, bank: dict, directory: Path) -> tuple[Env, State]:
     """(the tracking env over `bank`, the first state of each of its scenes, in order)."""
     path = track.save_bank(directory / "heldout-bank.npz", bank)
-    env = type(run_env)(dataclasses.replace(run_env.config, track_bank=str(path)))
+    env = type(run_env)(dataclasses.replace(run_env.config, track=dataclasses.replace(run_env.config.track,
+                                                                                      bank=str(path))))
     n = len(bank["start"])
     keys = jax.random.split(jax.random.PRNGKey(scenes.HELDOUT_SEED), n)
     return env, jax.jit(jax.vmap(lambda k, i: env.reset(k, None, i)))(keys, jnp.arange(n))
@@ -152,8 +154,8 @@ def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfi
     that fed it."""
     envs.make_config(task)  # an unknown task fails before the policy loads
     policy_run = load_run(run_dir)
-    if policy_run.env.bank is None:
-        raise ValueError(f"{run_dir} is not a tracking policy (its env has no track_bank)")
+    if getattr(policy_run.env, "bank", None) is None:
+        raise ValueError(f"{run_dir} is not a tracking policy (its env follows no bank of plans)")
     plain = envs.make(task, physics=policy_run.env.config.physics)
     held = held_out(plain, episodes, hard)
     bank, stats = plan_bank(plain, held, config, workers=workers)

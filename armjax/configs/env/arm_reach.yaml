@@ -3,4 +3,4 @@
 # that would bring two links within 5 mm of each other, and closer than they
 # are, is held. Trainer settings: experiment/arm_reach.yaml.
 name: arm_reach
-self_guard: 0.005
+self_collision: {guard: 0.005}

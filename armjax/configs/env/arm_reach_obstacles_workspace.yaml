@@ -7,11 +7,11 @@ defaults:
 name: arm_reach_obstacles_workspace
 start_region: full
 target_region: full
-success_mode: settle
+success: {mode: settle}
 episode_length: 200
 sample_candidates: 64
 # the settle recipe of arm_reach_workspace (benchmarks/results/choices.md)
 reward_scales: {hold: 0.5}
 target_fine_scale: 0.05
 # arm_reach_obstacles' self-collision guard is untried on this task
-self_guard: null
+self_collision: {guard: null}

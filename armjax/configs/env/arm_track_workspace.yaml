@@ -6,10 +6,10 @@
 # Trainer settings: experiment/arm_track_workspace.yaml.
 defaults: [arm_track]
 name: arm_track_workspace
-track_bank: banks/arm_track_workspace.npz
+track: {bank: banks/arm_track_workspace.npz}
 start_region: full
 target_region: full
-success_mode: settle
+success: {mode: settle}
 # the workspace task's horizon (arm_reach_workspace.yaml): the planned
 # trajectories take 60 steps at p50, 128 at p99; 1 in 8192 is cut at 200
 episode_length: 200
@@ -18,4 +18,4 @@ sample_candidates: 64
 # arm_reach_workspace); links within 1 cm of each other cost
 reward_scales: {hold: 0.5, self_proximity: -0.5}
 # arm_reach_workspace's guard: commands into the arm itself are held
-self_guard: 0.005
+self_collision: {guard: 0.005}

@@ -1,107 +1,127 @@
 """`ReachConfig`: every setting of the reach tasks and its one default.
 
-The named presets (`armjax/configs/env/*.yaml`) hold only what they change;
+The task's core settings sit at the top level; each optional part of the
+task has its group (`obstacles`, `self_collision`, `success`, `robust`),
+read by that part's module alone. The named presets
+(`armjax/configs/env/*.yaml`) hold only what they change;
 `armjax.envs.make(name)` and `python train.py env=<name>` both read them.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 from armjax import schema
-from armjax.physics import BACKENDS
+from armjax.envs import robust
 from armjax.envs.reach.rewards import DEFAULT_REWARD_SCALES
+from armjax.physics import BACKENDS
 
 TARGET_REGIONS = ("home", "full")
 SUCCESS_MODES = ("touch", "settle")
-# the allowed values of each numeric setting (armjax.schema.check)
-LIMITS = {
-    "ctrl_dt": "> 0", "episode_length": ">= 1", "success_radius": "> 0", "target_range": "> 0",
-    "init_noise": ">= 0", "velocity_obs_scale": "> 0", "target_fine_scale": ">= 0",
-    "joint_limit_fraction": "(0, 1]", "min_obstacles": ">= 0", "max_obstacles": ">= 0",
-    "capsule_probability": "[0, 1]", "obstacle_path_offset": ">= 0", "obstacle_margin": ">= 0",
-    "clearance_obs_scale": "> 0", "proximity_margin": "> 0", "proximity_fade": ">= 0", "sample_candidates": ">= 1",
-    "obstacle_candidates": ">= 1", "action_noise": ">= 0", "history": ">= 1", "settle_speed": "> 0", "workspace_scale": "[0, 1]", "self_margin": ">= 0",
-    "settle_steps": ">= 1", "self_proximity_margin": "> 0", "track_residual": "(0, 1]",
-}
+OBSTACLE_SLOTS = 3  # obstacle bodies in scene_reach.xml: the most a scene holds
 # per-env task parameters a curriculum may set at reset (armjax/curriculum.py);
 # without them the config's values are used as Python constants
 TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_offset", "target_range",
              "workspace_scale")
 
 
+def _choice(prefix: str, key: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{prefix}{key}={value!r}; choose one of {', '.join(choices)}")
+
+
 @dataclasses.dataclass(frozen=True)
-class ReachConfig:
-    name: str = "arm_reach"  # the preset this config was made from
-    scene: str = "scene_reach"
-    physics: str = "auto"  # mujoco | mjx | chain | auto
-    constraints: bool = False  # MuJoCo's joint-limit solver (targets are clipped anyway)
-    ctrl_dt: float = 0.02
-    episode_length: int = 100
-    success_radius: float = 0.02
-    # targets: end-effector positions of joint configurations drawn within
-    # ±target_range rad of the home pose ("home"), or from the whole joint
-    # range ("full"), kept only if above min_target_height and table-clear
-    target_region: str = "home"
-    target_range: float = 1.0
-    min_target_height: float = 0.1
-    # start poses: home ± init_noise rad ("home"), or a configuration drawn
-    # from the whole joint range ("full"), clear of the table and of itself
-    start_region: str = "home"
-    # "full" regions are drawn from home + workspace_scale × (uniform − home):
-    # a curriculum widens them from near home (0) to the whole range (1)
-    workspace_scale: float = 1.0
-    init_noise: float = 0.1  # start pose: home ± this, rad
-    velocity_limits: tuple[float, ...] = (3.14, 3.14, 3.14, 2.6, 2.6, 2.6)
-    velocity_obs_scale: float = 5.0  # observation: tanh(qvel / scale)
-    # m; > 0 adds tanh(end-effector→target / scale): the same vector at a
-    # centimetre scale, where the workspace-scaled one is nearly zero
-    target_fine_scale: float = 0.0
-    joint_limit_fraction: float = 0.95
-    table_height: float = 0.0
-    table_collision: bool = True
-    # the arm's links against each other, over the checked pairs of the
+class ObstacleConfig:
+    """Obstacles near the start→target line (armjax/envs/reach/obstacles.py)."""
+
+    # how many per episode (uniform in [min_count, max_count]); 0: no obstacles
+    min_count: int = 0
+    max_count: int = 0
+    radius: tuple[float, float] = (0.03, 0.06)  # m, uniform in [lo, hi]
+    half_length: tuple[float, float] = (0.04, 0.10)  # m, of a capsule's axis
+    capsule_probability: float = 0.5  # else a sphere
+    # m: the std of an obstacle's offset from the straight start→target line,
+    # at a point drawn along path_span of it (fractions of its length)
+    path_offset: float = 0.06
+    path_span: tuple[float, float] = (0.3, 0.7)
+    # candidates drawn per slot and reset; each slot takes the first clear of
+    # the start and goal poses (an empty slot if none is)
+    candidates: int = 16
+    # observe each link's clearance to its nearest obstacle (scaled as
+    # clearance_obs_scale scales the nearest one's)
+    link_clearance_obs: bool = False
+    proximity_margin: float = 0.05  # m, for the "proximity" reward term
+
+    LIMITS: ClassVar[dict[str, str]] = {
+        "min_count": ">= 0", "max_count": f"[0, {OBSTACLE_SLOTS}]", "capsule_probability": "[0, 1]",
+        "path_offset": ">= 0", "candidates": ">= 1", "proximity_margin": "> 0",
+    }
+
+    def __post_init__(self):
+        schema.check(self, self.LIMITS, "env.obstacles.")
+        if self.min_count > self.max_count:
+            raise ValueError(f"env.obstacles.min_count={self.min_count}: must be <= max_count={self.max_count}")
+
+    @property
+    def enabled(self) -> bool:
+        return self.max_count > 0
+
+
+@dataclasses.dataclass(frozen=True)
+class SelfCollisionConfig:
+    """The arm's links against each other (armjax/envs/reach/self_collision.py)."""
+
+    # count a collision of two links over the checked pairs of the
     # allowed-collision matrix mjcf/<acm>.acm.json (armjax.self_collision)
-    self_collision: bool = True
+    enabled: bool = True
     acm: str = "aubo_i5"
-    self_margin: float = 0.005  # m between links kept in sampled start and goal poses
-    # observe each checked link pair's clearance (scaled as clearance_obs_scale
-    # scales the obstacles'), so the policy sees itself coming close to itself
-    self_clearance_obs: bool = False
-    self_proximity_margin: float = 0.01  # m, for the "self_proximity" reward term
+    margin: float = 0.005  # m between links kept in sampled start and goal poses
+    # observe each checked link pair's clearance (scaled by clearance_obs_scale),
+    # so the policy sees itself coming close to itself
+    clearance_obs: bool = False
+    proximity_margin: float = 0.01  # m, for the "self_proximity" reward term
     # m: a command that would bring two checked links closer than this, and
     # closer than the current targets have them, is not applied (the targets
     # hold): the arm is never commanded into itself; null: off
-    self_guard: float | None = None
+    guard: float | None = None
+
+    LIMITS: ClassVar[dict[str, str]] = {"margin": ">= 0", "proximity_margin": "> 0", "guard": ">= 0"}
+
+    def __post_init__(self):
+        schema.check(self, self.LIMITS, "env.self_collision.")
+        if self.clearance_obs and not self.enabled:
+            raise ValueError("env.self_collision.clearance_obs=true needs env.self_collision.enabled=true "
+                             "(the pairs it observes)")
+        if self.guard is not None and not self.enabled:
+            raise ValueError(f"env.self_collision.guard={self.guard}: needs env.self_collision.enabled=true "
+                             "(or null: off)")
+
+
+@dataclasses.dataclass(frozen=True)
+class SuccessConfig:
+    """When a reach succeeds (armjax/envs/reach/success.py)."""
+
     # "touch": success, and the episode's end, at the first step within
-    # success_radius; "settle": the end effector must stay within the radius,
-    # slower than settle_speed (m/s), for settle_steps control steps
-    success_mode: str = "touch"
+    # radius; "settle": the end effector must stay within the radius, slower
+    # than settle_speed (m/s), for settle_steps control steps
+    mode: str = "touch"
+    radius: float = 0.02  # m from the target
     settle_speed: float = 0.05
     settle_steps: int = 10
-    reward_scales: dict[str, float] = dataclasses.field(default_factory=lambda: dict(DEFAULT_REWARD_SCALES))
-    # obstacles: how many per episode (uniform in [min, max]), their sizes and
-    # how far from the straight start→target line they are placed
-    min_obstacles: int = 0
-    max_obstacles: int = 0
-    obstacle_radius: tuple[float, float] = (0.03, 0.06)
-    obstacle_half_length: tuple[float, float] = (0.04, 0.10)
-    capsule_probability: float = 0.5
-    obstacle_path_offset: float = 0.06
-    obstacle_path_span: tuple[float, float] = (0.3, 0.7)
-    obstacle_margin: float = 0.03  # free space kept around start and goal poses
-    clearance_obs_scale: float = 0.2  # observation: clip(clearance, 0, s) / s
-    # observe each link's clearance to its nearest obstacle (as above, scaled)
-    link_clearance_obs: bool = False
-    proximity_margin: float = 0.05  # m, for the "proximity" reward term
-    # m; closer than this to the target the proximity term fades linearly to zero
-    proximity_fade: float = 0.0
-    # candidates drawn per reset; the first valid one is used (≈77% of
-    # "home" targets are valid, so 8 candidates fail about once in 10^5)
-    sample_candidates: int = 8
-    obstacle_candidates: int = 16
-    # --- sim-to-real gap (armjax/envs/robust.py); all off by default, and off
-    # costs nothing: none of it is traced unless configured.
+
+    LIMITS: ClassVar[dict[str, str]] = {"radius": "> 0", "settle_speed": "> 0", "settle_steps": ">= 1"}
+
+    def __post_init__(self):
+        schema.check(self, self.LIMITS, "env.success.")
+        _choice("env.success.", "mode", self.mode, SUCCESS_MODES)
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustConfig:
+    """The sim-to-real gap (armjax/envs/reach/sim_to_real.py); all off by
+    default, and off costs nothing: none of it is traced unless configured."""
+
     # per-episode multipliers drawn uniformly in [lo, hi] (null: not randomized)
     mass_scale: tuple[float, float] | None = None  # link masses and inertias
     damping_scale: tuple[float, float] | None = None  # joint damping
@@ -117,45 +137,88 @@ class ReachConfig:
         default_factory=lambda: {"qpos": 0.0, "qvel": 0.0, "target": 0.0, "obstacles": 0.0}
     )
     history: int = 1  # the observation stacks this many latest frames (newest first)
-    # --- tracking a plan (armjax/envs/reach/track.py): scenes come from this
-    # bank of planned trajectories instead of being drawn; the policy observes
-    # the plan's joint targets these many control steps ahead
-    track_bank: str | None = None
-    track_lookahead: tuple[int, ...] = (1, 2, 4, 8)
-    # the policy's action is added to the increment that puts the commanded
-    # targets on the plan's next one (then clipped to [-1, 1]): a zero action
-    # replays the plan, and catches up at full speed after a push
-    track_feedforward: bool = False
-    # with it, after the plan's last target the policy's share fades linearly
-    # to nothing over this many control steps, so that the targets come to
-    # rest on the goal configuration (None: the policy keeps it)
-    track_fade: int | None = None
-    # with it, the largest share of a joint's step the policy may add to or
-    # take from the feedforward's: the commanded targets stay within this
-    # fraction of a step of the plan
-    track_residual: float = 1.0
+
+    LIMITS: ClassVar[dict[str, str]] = {"action_noise": ">= 0", "history": ">= 1"}
 
     def __post_init__(self):
-        schema.check(self, LIMITS, "env.")
-        if self.self_clearance_obs and not self.self_collision:
-            raise ValueError("env.self_clearance_obs=true needs env.self_collision=true (the pairs it observes)")
-        if self.self_guard is not None and (self.self_guard < 0 or not self.self_collision):
-            raise ValueError(f"env.self_guard={self.self_guard}: needs env.self_collision=true and a margin >= 0 m "
-                             "(or null: off)")
-        for key, choices in (("target_region", TARGET_REGIONS), ("start_region", TARGET_REGIONS),
-                             ("success_mode", SUCCESS_MODES)):
-            if getattr(self, key) not in choices:
-                raise ValueError(f"env.{key}={getattr(self, key)!r}; choose one of {', '.join(choices)}")
-        if not self.track_lookahead or min(self.track_lookahead) < 1:
-            raise ValueError(f"env.track_lookahead={self.track_lookahead}: need one or more steps, each >= 1")
-        if self.track_feedforward and not self.track_bank:
-            raise ValueError("env.track_feedforward=true needs a plan to follow: set env.track_bank")
-        if self.track_fade is not None and (self.track_fade < 1 or not self.track_feedforward):
-            raise ValueError(f"env.track_fade={self.track_fade}: needs env.track_feedforward=true and >= 1 "
-                             "steps (or null: no fade)")
-        if self.physics not in BACKENDS and not str(self.physics).startswith("${"):
-            raise ValueError(f"env.physics={self.physics!r}; choose one of {', '.join(BACKENDS)}")
+        schema.check(self, self.LIMITS, "env.robust.")
+        for key in robust.DYNAMICS_OPTIONS:
+            robust.check_range(f"env.robust.{key}", getattr(self, key))
+        robust.check_delay(self.action_delay)
+        robust.check_obs_noise(self.obs_noise)
 
     @property
-    def has_obstacles(self) -> bool:
-        return self.max_obstacles > 0
+    def noisy_obs(self) -> bool:
+        return any(v > 0 for v in self.obs_noise.values())
+
+
+@dataclasses.dataclass(frozen=True)
+class ReachConfig:
+    """A reach task: the arm, its targets, the reward, and its optional parts."""
+
+    name: str = "arm_reach"  # the preset this config was made from
+    family: str = "reach"  # the task family (armjax.envs.FAMILIES): its env class and config
+    scene: str = "scene_reach"
+    physics: str = "auto"  # mujoco | mjx | chain | auto
+    constraints: bool = False  # MuJoCo's joint-limit solver (targets are clipped anyway)
+    ctrl_dt: float = 0.02
+    episode_length: int = 100
+    # targets: end-effector positions of joint configurations drawn within
+    # ±target_range rad of the home pose ("home"), or from the whole joint
+    # range ("full"), kept only if above min_target_height and clear
+    target_region: str = "home"
+    target_range: float = 1.0
+    min_target_height: float = 0.1
+    # start poses: home ± init_noise rad ("home"), or a configuration drawn
+    # from the whole joint range ("full"), clear of the table and of itself
+    start_region: str = "home"
+    # "full" regions are drawn from home + workspace_scale × (uniform − home):
+    # a curriculum widens them from near home (0) to the whole range (1)
+    workspace_scale: float = 1.0
+    init_noise: float = 0.1  # start pose: home ± this, rad
+    # candidates drawn per reset; the first valid one is used (≈77% of
+    # "home" targets are valid, so 8 candidates fail about once in 10^5)
+    sample_candidates: int = 8
+    velocity_limits: tuple[float, ...] = (3.14, 3.14, 3.14, 2.6, 2.6, 2.6)
+    velocity_obs_scale: float = 5.0  # observation: tanh(qvel / scale)
+    # m; > 0 adds tanh(end-effector→target / scale): the same vector at a
+    # centimetre scale, where the workspace-scaled one is nearly zero
+    target_fine_scale: float = 0.0
+    joint_limit_fraction: float = 0.95
+    table_height: float = 0.0
+    table_collision: bool = True
+    # m of free space kept between sampled start and goal poses and the world
+    # (the table where it is checked, the obstacles)
+    pose_margin: float = 0.03
+    # observation of every clearance (obstacles, links): clip(clearance, 0, s) / s
+    clearance_obs_scale: float = 0.2
+    # m; closer than this to the target the proximity terms ("proximity",
+    # "self_proximity") fade linearly to zero
+    proximity_fade: float = 0.0
+    reward_scales: dict[str, float] = dataclasses.field(default_factory=lambda: dict(DEFAULT_REWARD_SCALES))
+    success: SuccessConfig = dataclasses.field(default_factory=SuccessConfig)
+    obstacles: ObstacleConfig = dataclasses.field(default_factory=ObstacleConfig)
+    self_collision: SelfCollisionConfig = dataclasses.field(default_factory=SelfCollisionConfig)
+    robust: RobustConfig = dataclasses.field(default_factory=RobustConfig)
+
+    FAMILY: ClassVar[str] = "reach"
+    REWARD_TERMS: ClassVar[tuple[str, ...]] = tuple(DEFAULT_REWARD_SCALES)
+    # the allowed values of each numeric setting (armjax.schema.check)
+    LIMITS: ClassVar[dict[str, str]] = {
+        "ctrl_dt": "> 0", "episode_length": ">= 1", "target_range": "> 0", "init_noise": ">= 0",
+        "sample_candidates": ">= 1", "velocity_obs_scale": "> 0", "target_fine_scale": ">= 0",
+        "joint_limit_fraction": "(0, 1]", "workspace_scale": "[0, 1]", "pose_margin": ">= 0",
+        "clearance_obs_scale": "> 0", "proximity_fade": ">= 0",
+    }
+
+    def __post_init__(self):
+        schema.check(self, self.LIMITS, "env.")
+        if self.family != self.FAMILY:
+            raise ValueError(f"env.family={self.family!r}: {type(self).__name__} is the {self.FAMILY!r} family's")
+        _choice("env.", "target_region", self.target_region, TARGET_REGIONS)
+        _choice("env.", "start_region", self.start_region, TARGET_REGIONS)
+        if not str(self.physics).startswith("${"):
+            _choice("env.", "physics", self.physics, BACKENDS)
+        unknown = sorted(set(self.reward_scales) - set(self.REWARD_TERMS))
+        if unknown:
+            raise ValueError(f"env.reward_scales: unknown reward terms {unknown}; valid: {', '.join(self.REWARD_TERMS)}")

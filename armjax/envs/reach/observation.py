@@ -2,8 +2,10 @@
 
 One frame is the concatenation of `features(...)`, in order; `layout` gives
 each feature's slice, so action spaces, deployment and analysis code read
-features by name instead of by index. With `history` > 1 the observation
-stacks that many frames, newest first (`armjax.envs.robust.push_history`).
+features by name instead of by index. The task's parts append theirs
+(`obstacles.py`, `self_collision.py`, the plan's); with `robust.history` > 1
+the observation stacks that many frames, newest first
+(`sim_to_real.SimToReal.stack`).
 """
 
 from __future__ import annotations
@@ -14,20 +16,12 @@ import jax.numpy as jnp
 from armjax.envs.reach.config import ReachConfig
 
 
-def feature_sizes(config: ReachConfig, nu: int, links: int, slots: int, self_pairs: int) -> dict[str, int]:
-    """Feature name → size of one frame, in frame order."""
+def feature_sizes(config: ReachConfig, nu: int) -> dict[str, int]:
+    """The core's feature name → size of one frame, in frame order (the
+    task's parts add theirs after these: obstacles, self clearances, plan)."""
     sizes = {"qpos": nu, "qvel": nu, "ee": 3, "target": 3, "to_target": 3, "distance": 1, "prev_action": nu}
     if config.target_fine_scale > 0:
         sizes["to_target_fine"] = 3
-    if config.has_obstacles:
-        sizes.update(obstacle_position=3 * slots, obstacle_half_axis=3 * slots, obstacle_radius=slots,
-                     obstacle_active=slots, nearest_obstacle=3, clearance=1)
-        if config.link_clearance_obs:
-            sizes["link_clearance"] = links
-    if config.self_clearance_obs:
-        sizes["self_clearance"] = self_pairs
-    if config.track_bank:
-        sizes.update(plan=nu * len(config.track_lookahead), plan_left=1)
     return sizes
 
 
@@ -59,32 +53,3 @@ def features(
     if config.target_fine_scale > 0:
         parts.append(jnp.tanh(to_target / config.target_fine_scale))
     return parts
-
-
-def obstacle_features(
-    config: ReachConfig, radius: float, ee: jax.Array, obstacles: dict, per_slot: jax.Array,
-    per_link: jax.Array | None,
-) -> list[jax.Array]:
-    """Each slot's obstacle relative to the end effector (zeros when empty),
-    the nearest one again, and the clearances scaled to [0, 1]."""
-    scale = config.clearance_obs_scale
-    nearest = jnp.argmin(per_slot)
-    active = obstacles["active"][:, None]
-    rel = jnp.where(active, obstacles["center"] - ee, 0.0)
-    parts = [
-        (rel / radius).ravel(),
-        jnp.where(active, obstacles["half_axis"] / radius, 0.0).ravel(),
-        jnp.where(obstacles["active"], obstacles["radius"] / radius, 0.0),
-        obstacles["active"].astype(jnp.float32),
-        rel[nearest] / radius,
-        jnp.clip(per_slot[nearest], 0.0, scale)[None] / scale,
-    ]
-    if per_link is not None:
-        parts.append(jnp.clip(per_link.min(axis=1), 0.0, scale) / scale)
-    return parts
-
-
-def self_clearance_features(config: ReachConfig, per_pair: jax.Array) -> list[jax.Array]:
-    """Each checked link pair's clearance, scaled to [0, 1]."""
-    scale = config.clearance_obs_scale
-    return [jnp.clip(per_pair, 0.0, scale) / scale]

@@ -3,7 +3,9 @@
 As in MuJoCo Playground, every term is a pure function of the step's
 quantities; the reward is the sum of the terms, each times its scale in
 `ReachConfig.reward_scales`. The optional terms are computed only when they
-are switched on, so they cost nothing otherwise, not even a logged zero.
+are switched on, so they cost nothing otherwise, not even a logged zero;
+the optional parts of a task (`obstacles.py`, `self_collision.py`,
+`success.py`) add theirs.
 """
 
 from __future__ import annotations
@@ -21,22 +23,17 @@ DEFAULT_REWARD_SCALES: dict[str, float] = {
     # without it, ending an episode by crashing saves the distance penalty of
     # the remaining horizon, and crashing early beats reaching slowly
     "collision_horizon": 0.0,
-    # per step, × how far the arm is inside `proximity_margin` of an obstacle
+    # per step, × how far the arm is inside `obstacles.proximity_margin` of an obstacle
     # (0 at the margin, 1 at contact): shaping that keeps a safety distance
     "proximity": 0.0,
     # the same for the arm against itself: × how far its closest checked link
-    # pair is inside `self_proximity_margin` (faded as "proximity" is)
+    # pair is inside `self_collision.proximity_margin` (faded as "proximity" is)
     "self_proximity": 0.0,
-    # settle mode's shaping: per step within success_radius and slower than
-    # settle_speed ("hold"), and × the end-effector speed (m/s) within the
+    # settle mode's shaping: per step within success.radius and slower than
+    # success.settle_speed ("hold"), and × the end-effector speed (m/s) within the
     # radius ("arrival_speed"): the streak the success needs, paid step by step
     "hold": 0.0,
     "arrival_speed": 0.0,
-    # tracking a plan (env.track_bank): per step × the joint-space distance
-    # (rad) from the plan's target at this step, and × the fraction of the
-    # plan the arm advanced this step (nearest waypoint)
-    "tracking": 0.0,
-    "progress": 0.0,
 }
 
 
@@ -85,10 +82,3 @@ def collision_horizon(
     """The distance penalty of the steps a crash skips (already scaled)."""
     return collided * remaining * dist * distance_scale
 
-
-def tracking(gap: jax.Array) -> jax.Array:
-    return gap
-
-
-def progress(advanced: jax.Array) -> jax.Array:
-    return advanced

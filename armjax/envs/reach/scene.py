@@ -1,9 +1,10 @@
-"""What an episode is made of: start pose, target, obstacles, and the
-analytic clearances between them and the arm's link capsules.
+"""Where an episode starts and what it reaches for: start poses and
+targets, drawn clear of the table and of the arm itself.
 
 `Scene` holds the constants read off the model (the kinematic chain, home
 pose, joint limits, which links the table can touch) and draws episodes
 from keys alone, so a scene is the same on every backend and machine.
+Obstacles are drawn by the task's obstacles part (`obstacles.py`).
 """
 
 from __future__ import annotations
@@ -13,13 +14,10 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 
-from armjax import geometry, kinematics, self_collision
+from armjax import kinematics
 from armjax.envs.reach.config import ReachConfig
-
-OBSTACLE_SLOTS = 3  # obstacle bodies in scene_reach.xml
-_FAR = np.array([0.0, 0.0, -10.0], np.float32)  # numpy: importing must not touch a device
+from armjax.envs.reach.self_collision import NoSelfCollision, SelfCollision
 
 
 def first_valid(valid: jax.Array, candidates: Any) -> Any:
@@ -29,12 +27,12 @@ def first_valid(valid: jax.Array, candidates: Any) -> Any:
 
 
 class Scene:
-    """Sampling and clearances of the reach tasks for one model and config."""
+    """Start and target sampling of the reach tasks for one model and config."""
 
-    def __init__(self, model: mujoco.MjModel, chain: kinematics.Chain, config: ReachConfig):
+    def __init__(self, model: mujoco.MjModel, chain: kinematics.Chain, config: ReachConfig,
+                 own: SelfCollision | NoSelfCollision):
         self.config = config
-        # the link pairs a self-collision counts for (none when it is off)
-        self.self_pairs = self_collision.acm_for(config.acm, model).pairs if config.self_collision else ()
+        self.own = own  # the arm's clearance to itself, kept in sampled poses
         self.chain = chain
         self.nq = model.nq
         jnt = model.actuator_trnid[:, 0]  # the actuated joints, in actuator order
@@ -51,44 +49,14 @@ class Scene:
         low = jnp.minimum(caps.a[:, 2], caps.b[:, 2]) - caps.radius - self.config.table_height
         return jnp.min(jnp.where(self.table_checked, low, jnp.inf))
 
-    def obstacle_gap(self, caps: kinematics.Capsules, obstacles: dict, per_link: bool = False) -> jax.Array:
-        """Clearance between every obstacle in `obstacles` (any leading shape) and the arm."""
-        a = obstacles["center"] - obstacles["half_axis"]
-        b = obstacles["center"] + obstacles["half_axis"]
-        lead = (-1,) + (1,) * (a.ndim - 1)
-        d = geometry.segment_segment_distance(
-            caps.a.reshape(lead + (3,)), caps.b.reshape(lead + (3,)), a[None], b[None]
-        )
-        gap = d - caps.radius.reshape(lead) - obstacles["radius"][None]
-        return gap if per_link else gap.min(axis=0)
-
-    def self_clearance(self, caps: kinematics.Capsules) -> jax.Array:
-        """The smallest clearance between two links the ACM checks; inf when off."""
-        if not self.self_pairs:
-            return jnp.asarray(jnp.inf, jnp.float32)
-        return jnp.min(self.self_pair_clearance(caps))
-
-    def self_pair_clearance(self, caps: kinematics.Capsules) -> jax.Array:
-        """Each checked link pair's clearance, in the ACM's order."""
-        return self_collision.pair_clearance(caps, self.self_pairs)
-
     def pose_clear(self, caps: kinematics.Capsules) -> jax.Array:
-        """Whether a pose keeps `obstacle_margin` from the table (where checked)
-        and `self_margin` between its links (some links sit 1.75 cm apart at home)."""
+        """Whether a pose keeps `pose_margin` from the table (where checked) and
+        `self_collision.margin` between its links (some sit 1.75 cm apart at home)."""
         c = self.config
-        ok = self.self_clearance(caps) > c.self_margin
+        ok = self.own.clearance(caps) > c.self_collision.margin
         if c.table_collision:
-            ok &= self.table_clearance(caps) > c.obstacle_margin
+            ok &= self.table_clearance(caps) > c.pose_margin
         return ok
-
-    def slot_clearance(self, caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
-        """Clearance (slots,) between the arm and each obstacle; inf for empty slots."""
-        return jnp.where(obstacles["active"], self.obstacle_gap(caps, obstacles), jnp.inf)
-
-    def link_slot_clearance(self, caps: kinematics.Capsules, obstacles: dict) -> jax.Array:
-        """Clearance (links, slots) between each link capsule and each obstacle; inf for empty slots."""
-        gap = self.obstacle_gap(caps, obstacles, per_link=True)
-        return jnp.where(obstacles["active"][None], gap, jnp.inf)
 
     # -------------------------------------------------------------- sampling
     def _widened(self, key: jax.Array, n: int, scale: Any) -> jax.Array:
@@ -123,44 +91,3 @@ class Scene:
         ee, caps = jax.vmap(self.chain.ee_and_capsules)(q)
         valid = (ee[:, 2] >= c.min_target_height) & jax.vmap(self.pose_clear)(caps)
         return first_valid(valid, (ee, q))
-
-    def _obstacle_candidates(self, key: jax.Array, ee0: jax.Array, target: jax.Array, task: dict) -> dict:
-        """(candidates, slots) obstacles near the start→target line, and how many are active."""
-        c = self.config
-        keys = jax.random.split(key, 7)
-        shape = (c.obstacle_candidates, OBSTACLE_SLOTS)
-        t = jax.random.uniform(keys[0], shape, minval=c.obstacle_path_span[0], maxval=c.obstacle_path_span[1])
-        # later candidates stray further from the path, so short paths (where
-        # the arm itself is near the line) still find room for an obstacle
-        spread = jnp.linspace(1.0, 3.0, c.obstacle_candidates)[:, None, None]
-        offset = jax.random.normal(keys[1], shape + (3,)) * task["obstacle_path_offset"] * spread
-        center = ee0 + t[..., None] * (target - ee0) + offset
-        radius = jax.random.uniform(keys[2], shape, minval=c.obstacle_radius[0], maxval=c.obstacle_radius[1])
-        radius = radius * task["obstacle_scale"]
-        direction = jax.random.normal(keys[3], shape + (3,))
-        direction /= jnp.linalg.norm(direction, axis=-1, keepdims=True) + 1e-9
-        half = jax.random.uniform(keys[4], shape, minval=c.obstacle_half_length[0],
-                                  maxval=c.obstacle_half_length[1])
-        is_capsule = jax.random.uniform(keys[5], shape) < c.capsule_probability
-        half_axis = direction * jnp.where(is_capsule, half * task["obstacle_scale"], 0.0)[..., None]
-        count = jax.random.randint(keys[6], (), task["min_obstacles"], task["max_obstacles"] + 1)
-        active = jnp.broadcast_to(jnp.arange(OBSTACLE_SLOTS) < count, shape)
-        return {"center": center, "half_axis": half_axis, "radius": radius, "active": active,
-                "capsule": is_capsule}
-
-    def obstacles(self, key: jax.Array, start: jax.Array, goal_q: jax.Array, ee0: jax.Array,
-                  target: jax.Array, task: dict) -> dict:
-        """Obstacles near the start→target line, clear of start and goal poses."""
-        c = self.config
-        cand = self._obstacle_candidates(key, ee0, target, task)
-        # validity per (candidate, slot): clear of the arm at start and goal, above the table
-        free_start = self.obstacle_gap(self.chain.capsules(start), cand) > c.obstacle_margin
-        free_goal = self.obstacle_gap(self.chain.capsules(goal_q), cand) > c.obstacle_margin
-        low = cand["center"][..., 2] - jnp.abs(cand["half_axis"][..., 2]) - cand["radius"]
-        valid = free_start & free_goal & (low > c.table_height)
-        # each slot takes its first valid candidate; a slot with none stays empty
-        first = jnp.argmax(valid, axis=0)
-        chosen = jax.tree.map(lambda x: x[first, jnp.arange(OBSTACLE_SLOTS)], cand)
-        chosen["active"] = chosen["active"] & valid.any(axis=0)
-        chosen["center"] = jnp.where(chosen["active"][:, None], chosen["center"], _FAR)
-        return chosen

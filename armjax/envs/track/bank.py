@@ -1,14 +1,10 @@
-"""Tracking a planned trajectory: the bottom layer of the planner-guided stack.
+"""Banks of planned scenes, and what a tracking task reads of a plan.
 
-With `track_bank` set, a reach task plays scenes from a bank planned ahead
-(`python -m armjax.planning bank`: IK on the Cartesian target, a joint-space
-plan, a B-spline timed by TOPP-RA) instead of drawing them. The policy sees
-the next few joint targets of the plan relative to where it commands the arm,
-and is paid for staying on it and for progress along it; reaching the target
-and never colliding are paid as in the reach task. The reference is the plan
-at the episode's clock: after a push the arm is behind it, and the features
-say by how much, so the policy learns to catch up, not to replay the plan's
-increments.
+A bank is planned ahead (`python -m armjax.planning bank`: IK on the
+Cartesian target, a joint-space plan, a B-spline timed by TOPP-RA). The
+functions below are pure functions of a bank and a scene index: the plan's
+reference at a control step, the features the policy sees of it, the
+feedforward action, the policy's share, and the progress along the plan.
 
 A bank is an `.npz` of arrays over its N scenes: `start`, `goal_qpos` (N, nq),
 `target` (N, 3), `path` (N, T, nq) joint targets at each control step (the
@@ -57,19 +53,19 @@ def load_bank(path: str | Path, nq: int, slots: int, has_obstacles: bool) -> Ban
     """The bank at `path`, checked against the task that plays it."""
     p = Path(path).expanduser()
     if not p.is_file():
-        raise FileNotFoundError(f"env.track_bank={str(path)!r}: no such file; plan one with "
+        raise FileNotFoundError(f"env.track.bank={str(path)!r}: no such file; plan one with "
                                 f"`python -m armjax.planning bank -o {path}`")
     with np.load(p) as f:
         data = {k: f[k] for k in f.files}
     missing = {"start", "goal_qpos", "target", "path", "length"} - set(data)
     if missing:
-        raise ValueError(f"env.track_bank={str(path)!r} lacks {sorted(missing)}: not a scene bank")
+        raise ValueError(f"env.track.bank={str(path)!r} lacks {sorted(missing)}: not a scene bank")
     n, t, q = data["path"].shape
     if q != nq or data["start"].shape != (n, nq):
-        raise ValueError(f"env.track_bank={str(path)!r} plans {q} joints; this arm has {nq}")
+        raise ValueError(f"env.track.bank={str(path)!r} plans {q} joints; this arm has {nq}")
     obstacles = {k[len("obstacles/"):]: jnp.asarray(v) for k, v in data.items() if k.startswith("obstacles/")}
     if has_obstacles and (not obstacles or obstacles["center"].shape[1] != slots):
-        raise ValueError(f"env.track_bank={str(path)!r} has no obstacles for {slots} slots; this task has obstacles")
+        raise ValueError(f"env.track.bank={str(path)!r} has no obstacles for {slots} slots; this task has obstacles")
     return Bank(*(jnp.asarray(data[k], jnp.int32 if k == "length" else jnp.float32)
                   for k in ("start", "goal_qpos", "target", "path", "length")),
                 obstacles=obstacles if has_obstacles else None)
