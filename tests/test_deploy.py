@@ -9,11 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from armjax import deploy, envs, scenes, spaces
+from armjax import deploy, scenes, spaces
 from armjax.artifacts import Run
 from armjax.cli import deploy as deploy_cli
 from armjax.deploy import export, numpy_policy
-from armjax.envs.track import bank as track
 from armjax.normalize import RunningStats
 from armjax.ppo import PPOConfig, make_train
 

@@ -21,7 +21,9 @@ TARGET_REGIONS = ("home", "full")
 SUCCESS_MODES = ("touch", "settle")
 OBSTACLE_SLOTS = 3  # obstacle bodies in scene_reach.xml: the most a scene holds
 # per-env task parameters a curriculum may set at reset (armjax/curriculum.py);
-# without them the config's values are used as Python constants
+# without them the config's values are used as Python constants: the obstacle
+# count range (obstacles.min_count, max_count), a factor on their size, their
+# offset from the path (obstacles.path_offset), target_range, workspace_scale
 TASK_KEYS = ("min_obstacles", "max_obstacles", "obstacle_scale", "obstacle_path_offset", "target_range",
              "workspace_scale")
 
