@@ -83,6 +83,8 @@ def test_every_space_exports_and_matches_jax(space_run, observations, tmp_path, 
         assert 0.05 < np.mean(np.abs(np.asarray(chosen["args"])) >= 1.0) < 0.95  # the clip exercised both ways
     onnx_policy, numpy_policy_ = deploy.OnnxPolicy(files[0]), deploy.NumpyPolicy(files[1])
     assert onnx_policy.meta == numpy_policy_.meta == export.policy_meta(run)
+    # the file format stays readable by older runtimes than the installed onnx package writes for
+    assert export.onnx_model(run).ir_version == export.IR_VERSION == 8
     np.testing.assert_array_equal(numpy_policy_(observations[0]), numpy_policy_.batch(observations[:1])[0])
 
 
