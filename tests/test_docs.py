@@ -65,10 +65,19 @@ def _pages() -> list[Path]:
 
 
 def _unknown_key(key: str) -> str | None:
-    """The first part of `key` that `TrainConfig` lacks, or None if every part is a field."""
+    """The first part of `key` that `TrainConfig` lacks, or None if every part
+    is a field; an `env.` key may be a field of any task family's config."""
+    from armjax import envs
     from armjax.config import TrainConfig
 
-    node: typing.Any = TrainConfig
+    head, _, rest = key.partition(".")
+    if head == "env" and rest:
+        misses = [_unknown_in(family.config, rest) for family in envs.FAMILIES.values()]
+        return None if None in misses else misses[0]
+    return _unknown_in(TrainConfig, key)
+
+
+def _unknown_in(node: typing.Any, key: str) -> str | None:
     for part in key.split("."):
         if not dataclasses.is_dataclass(node):
             return None  # a dict-valued setting (reward_scales, options): its keys are the task's
