@@ -82,6 +82,21 @@ def track_env(tmp_path_factory):
     return envs.make("arm_track", physics="mujoco", track={"bank": str(file)})
 
 
+def _plan_config():
+    """The stack's planning, its every OMPL run finished: the default 1 s budget
+    for all of a plan's runs is the wall clock's, and on a loaded machine fewer
+    runs end within it, so the same scene would plan differently."""
+    from armjax.planning.bank import BankConfig
+    from armjax.planning.planners import OMPLConfig
+
+    return BankConfig(ompl=OMPLConfig(time_limit=60.0))
+
+
+@pytest.fixture(scope="session")
+def plan_config():
+    return _plan_config()
+
+
 @pytest.fixture(scope="session")
 def planned(tmp_path_factory):
     """(env, scenes, bank, stats, bank file): four held-out obstacle scenes
@@ -92,6 +107,6 @@ def planned(tmp_path_factory):
 
     env = envs.make("arm_reach_obstacles")
     scenes = scene_sets.scene_set(env, 4, seed=1)
-    bank, stats = plan_bank(env, scenes, progress=False)
+    bank, stats = plan_bank(env, scenes, _plan_config(), progress=False)
     path = track.save_bank(tmp_path_factory.mktemp("bank") / "bank.npz", bank)
     return env, scenes, bank, stats, path

@@ -32,9 +32,9 @@ def test_bank_plans_clear_trajectories_to_the_cartesian_targets(planned):
     assert (bank["path"][i, bank["length"][i]:] == bank["path"][i, bank["length"][i] - 1]).all()
 
 
-def test_planning_over_worker_processes_gives_the_same_bank(planned):
+def test_planning_over_worker_processes_gives_the_same_bank(planned, plan_config):
     env, scenes, bank, stats, _ = planned
-    again, stats2 = plan_bank(env, scenes, progress=False, workers=2)
+    again, stats2 = plan_bank(env, scenes, plan_config, progress=False, workers=2)
     for k in ("start", "goal_qpos", "path", "length"):
         np.testing.assert_array_equal(again[k], bank[k], err_msg=k)
     np.testing.assert_array_equal(stats2.planned, stats.planned)
