@@ -8,7 +8,8 @@
 One module per part: `export` (the policy as one op list, written as ONNX
 and as NumPy, checked against JAX), `numpy_policy` (that op list's NumPy
 interpreter and the robot side's runtimes; NumPy and the stdlib only),
-`robot` (the driver protocol, the simulated arm, a log replayer), `shaping`
+`robot` (the driver protocol, the simulated arm, a log replayer), `remote`
+(the simulated arm in a process of its own, on its own clock), `shaping`
 (policy targets to servo setpoints), `observe` (the task's observation,
 commands and outcome in NumPy), `controller` (read → observe → infer → check
 → shape → command, with its fault handling), `rehearse` (all of it built
@@ -20,11 +21,12 @@ a lower layer the compiled evaluation shares.
 from armjax.deploy.export import (EXPORTABLE_SPACES, Check, export_numpy, export_onnx, exported_success, onnx_gap,
                                   onnx_model, policy_program, verify)
 from armjax.deploy.numpy_policy import NumpyPolicy, OnnxPolicy, load_policy
+from armjax.deploy.remote import ProcessRobot
 from armjax.deploy.robot import JointState, LogReplayer, Mismatch, RobotFault, RobotInterface, SimRobot, Trace
 from armjax.deploy.shaping import ExponentialFilter, NoShaping, RuckigShaper, ShapingConfig, make_shaper
 
 __all__ = ["EXPORTABLE_SPACES", "export_onnx", "onnx_gap", "onnx_model",
            "Check", "NumpyPolicy", "OnnxPolicy", "export_numpy", "exported_success", "load_policy", "policy_program",
            "verify",
-           "JointState", "LogReplayer", "Mismatch", "RobotFault", "RobotInterface", "SimRobot", "Trace",
+           "JointState", "LogReplayer", "Mismatch", "ProcessRobot", "RobotFault", "RobotInterface", "SimRobot", "Trace",
            "ExponentialFilter", "NoShaping", "RuckigShaper", "ShapingConfig", "make_shaper"]
