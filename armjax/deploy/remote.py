@@ -146,6 +146,7 @@ class ProcessRobot:
         self._process = subprocess.Popen([sys.executable, "-c", code])
         self._conn = None
         try:
+            # Listener has no public timeout: a child that dies before it connects must not hang the caller
             listener._listener._socket.settimeout(60)
             self._conn = listener.accept()
             self._conn.send((path, mismatch, servo_dt, ctrl_dt, seed, self._shm.name))
