@@ -285,8 +285,10 @@ def _keeps(xp: Any, m: Any, thresholds: Any) -> Any:
     return geometry.keeps_clear(m, m[-1], thresholds) | last
 
 
-def _parse_obstacles(obstacles: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`SafetyChecker._obstacles` for one obstacle dict (the env's info["obstacles"] layout)."""
+def parse_obstacles(obstacles: dict | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One obstacle dict (the env's info["obstacles"] layout) as segments:
+    (starts (slots, 3), directions (slots, 3), radii (slots,)), a radius -inf
+    where a slot is empty (its clearance then +inf)."""
     if obstacles is None:
         return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
     c, h = np.asarray(obstacles["center"], np.float64), np.asarray(obstacles["half_axis"], np.float64)
@@ -457,7 +459,7 @@ class SafetyChecker:
         obstacle set: a scene's obstacles stay put."""
         if self._last_obstacles[0] is obstacles and obstacles is not None:
             return self._last_obstacles[1]
-        parsed = _parse_obstacles(obstacles)
+        parsed = parse_obstacles(obstacles)
         self._last_obstacles = (obstacles, parsed, self._pairs(parsed))
         return parsed
 

@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from armjax import clearance
+from armjax import clearance, safety
 from armjax.envs.base import Env, State
 from armjax.kinematics import NumpyChain
 
@@ -78,18 +78,13 @@ class NumpyGeometry:
         if held is not None and held[0] is obstacles:
             return held[1]
         links, first, second = len(self.radius), self.pair_i, self.pair_j
-        radii, start, direction = self.radius[first] + self.radius[second], np.zeros((0, 3)), np.zeros((0, 3))
-        if obstacles is not None:
-            active = np.asarray(obstacles["active"], bool)
-            slots = len(active)
-            # an empty slot's numbers may be anything: it is measured as a point at the origin
-            half = np.where(active[:, None], np.asarray(obstacles["half_axis"], np.float64), 0.0)
-            start = np.where(active[:, None], np.asarray(obstacles["center"], np.float64), 0.0) - half
-            direction = 2.0 * half
+        radii = self.radius[first] + self.radius[second]
+        start, direction, slot_radius = safety.parse_obstacles(obstacles)
+        slots = len(slot_radius)
+        if slots:
             first = np.concatenate([first, np.repeat(np.arange(links), slots)])
             second = np.concatenate([second, links + np.tile(np.arange(slots), links)])
-            gap = np.repeat(self.radius, slots) + np.tile(np.asarray(obstacles["radius"], np.float64), links)
-            radii = np.concatenate([radii, np.where(np.tile(active, links), gap, -np.inf)])
+            radii = np.concatenate([radii, np.repeat(self.radius, slots) + np.tile(slot_radius, links)])
         static = (start, direction, first.astype(np.intp), second.astype(np.intp), radii)
         if len(self._static) > 4:  # a new scene: the last one's sets are done with
             self._static.clear()
