@@ -94,11 +94,11 @@ def test_a_fixed_key_gives_the_same_goals(obstacle_env, problem, result):
 
 
 def test_bad_options_are_errors(obstacle_env):
-    with pytest.raises(ValueError, match="restarts=0"):
+    with pytest.raises(ValueError, match="planning.ik.restarts=0"):
         IKConfig(restarts=0)
-    with pytest.raises(ValueError, match="tolerance=-0.001"):
+    with pytest.raises(ValueError, match="planning.ik.tolerance=-0.001"):
         IKConfig(tolerance=-0.001)
-    with pytest.raises(ValueError, match="solutions=9"):
+    with pytest.raises(ValueError, match="planning.ik.solutions=9"):
         IKConfig(restarts=8, solutions=9)
     with pytest.raises(ValueError, match="obstacles"):
         solve_ik(obstacle_env, jnp.zeros(3), key=jax.random.PRNGKey(0))

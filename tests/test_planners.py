@@ -101,13 +101,14 @@ def test_an_invalid_goal_or_start_is_no_plan_at_once(obstacle_env, scene, checke
 
 
 def test_bad_settings_are_clear_errors():
-    with pytest.raises(ValueError, match=r"planner='RRTsharp'.*'BITstar'.*'RRTConnect'.*'RRTstar'"):
+    with pytest.raises(ValueError, match="planning.ompl.planner='RRTsharp'; choose one of "
+                                         "RRTConnect, RRTstar, InformedRRTstar, BITstar"):
         planners.OMPLConfig(planner="RRTsharp")
-    with pytest.raises(ValueError, match="seed=0"):
+    with pytest.raises(ValueError, match="planning.ompl.seed=0"):
         planners.OMPLConfig(seed=0)
-    with pytest.raises(ValueError, match="simplify='all'"):
+    with pytest.raises(ValueError, match="planning.ompl.simplify='all'"):
         planners.OMPLConfig(simplify="all")
-    with pytest.raises(ValueError, match="velocity_scale=1.5"):
+    with pytest.raises(ValueError, match="planning.timing.velocity_scale=1.5"):
         trajectory.TimingConfig(velocity_scale=1.5)
 
 

@@ -23,18 +23,9 @@ import jax
 import numpy as np
 
 from armjax.envs.base import Env, State
-from armjax.planning.ik import IKConfig, solve_ik
-from armjax.planning.planners import OMPLConfig, plan_trajectory
-from armjax.planning.trajectory import SplineConfig, TimingConfig
-
-
-@dataclasses.dataclass(frozen=True)
-class BankConfig:
-    ik: IKConfig = IKConfig()
-    ompl: OMPLConfig = OMPLConfig()
-    spline: SplineConfig = SplineConfig()
-    timing: TimingConfig = TimingConfig()
-    seed: int = 0  # IK's key
+from armjax.planning.config import BankConfig
+from armjax.planning.ik import solve_ik
+from armjax.planning.planners import plan_trajectory
 
 
 @dataclasses.dataclass

@@ -16,7 +16,6 @@ OMPL searches (`planners`), `shortcut` cuts the corners of its path, and
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from collections.abc import Callable
@@ -26,21 +25,7 @@ import jax
 import numpy as np
 
 from armjax.envs.base import Env, State
-
-
-@dataclasses.dataclass(frozen=True)
-class CheckConfig:
-    # m: every checked configuration clears obstacles and table by this much;
-    # the arm trails its targets, so the margin also covers the tracking error
-    # (40 held-out scenes played at half speed: 1 cm gave collisions, 2 cm none)
-    margin: float = 0.02
-    resolution: float = 0.02  # rad between the checked configurations along a segment
-
-    def __post_init__(self) -> None:
-        if self.margin < 0:
-            raise ValueError(f"margin={self.margin}: must be >= 0")
-        if self.resolution <= 0:
-            raise ValueError(f"resolution={self.resolution}: must be > 0")
+from armjax.planning.config import CheckConfig
 
 
 class Plan(NamedTuple):

@@ -20,7 +20,6 @@ per env, config and argument structure) and `solve_ik_target` vmaps.
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import functools
 from collections.abc import Callable
@@ -31,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from armjax.envs.base import Env
+from armjax.planning.config import IKConfig
 
 
 class IKOutcome(enum.IntEnum):
@@ -39,38 +39,6 @@ class IKOutcome(enum.IntEnum):
     REACHED = 0  # at least one collision-free configuration within tolerance
     OUT_OF_REACH = 1  # no restart came within tolerance (beyond the arm, or the restarts missed it)
     COLLIDING = 2  # some restarts came within tolerance, none of them collision-free
-
-
-@dataclasses.dataclass(frozen=True)
-class IKConfig:
-    restarts: int = 64  # initial configurations per target, spread over the joint limits
-    iterations: int = 25  # damped-least-squares steps from each
-    # m: the damping λ of dq = Jᵀ(JJᵀ + λ²I)⁻¹e; it keeps steps bounded near
-    # singular poses, where the arm's Jacobian loses a direction
-    damping: float = 0.02
-    # rad: the longest step (Euclidean in joint space); far-off first guesses
-    # converge in fewer steps with long ones (100 held-out targets, 64 restarts:
-    # 0.3 rad gives 59 % of restarts within 1 mm after 20 steps, 1 rad 71 %)
-    max_step: float = 1.0
-    tolerance: float = 1e-3  # m: the largest position error a solution may have
-    margin: float = 0.02  # m from table and obstacles: CheckConfig's, so the planner accepts the goal
-    self_margin: float = 0.0  # m between links (the planner's self check is >= 0)
-    solutions: int = 8  # the most goal configurations returned per target (padded)
-    distinct: float = 0.1  # rad: solutions closer than this (Euclidean) count as one
-
-    def __post_init__(self) -> None:
-        for name in ("restarts", "iterations", "solutions"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name}={value!r}: must be an integer >= 1")
-        for name in ("damping", "max_step", "tolerance"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name}={getattr(self, name)!r}: must be > 0")
-        for name in ("margin", "self_margin", "distinct"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 0")
-        if self.solutions > self.restarts:
-            raise ValueError(f"solutions={self.solutions}: must be <= restarts={self.restarts}")
 
 
 class IKResult(NamedTuple):

@@ -47,78 +47,15 @@ from ompl import util as ou
 
 from armjax.envs.base import Env, State
 from armjax.planning.checker import CheckConfig, Checker, Plan, densify, segment_batches, shortcut
-from armjax.planning.trajectory import Smoothed, SplineConfig, TimingConfig, Trajectory, smooth, timed
+from armjax.planning.config import PLANNER_NAMES, SIMPLIFY, OMPLConfig, SplineConfig, TimingConfig
+from armjax.planning.trajectory import Smoothed, Trajectory, smooth, timed
 
-# by name; each single-threaded (a callback from another thread would need the GIL there)
-PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
-    "RRTConnect": og.RRTConnect,
-    "RRTstar": og.RRTstar,
-    "InformedRRTstar": og.InformedRRTstar,
-    "BITstar": og.BITstar,
-}
+# by name (config.PLANNER_NAMES, OMPLConfig's choices); each single-threaded
+# (a callback from another thread would need the GIL there)
+PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {name: getattr(og, name) for name in PLANNER_NAMES}
 # asymptotically optimal: they improve a first solution until told to stop
 OPTIMIZING = frozenset({"RRTstar", "InformedRRTstar", "BITstar"})
-# OMPL's path simplification before the shortcuts: none; dropping vertices
-# (a few motion checks); or its whole simplifier until nothing improves
-SIMPLIFY = ("none", "reduce", "max")
 _NEAR_STRAIGHT = 1.1  # × the straight line's length: a path this short ends the runs
-
-
-@dataclasses.dataclass(frozen=True)
-class OMPLConfig:
-    planner: str = "RRTConnect"
-    time_limit: float = 1.0  # s of wall clock per plan, then "no plan"
-    # m: as CheckConfig's (1 cm gave collisions when played, 2 cm none)
-    margin: float = 0.02
-    # rad between the checked configurations of a motion: 0.134 % of the
-    # 14.9 rad extent of the 6-joint box (±3.05 rad each), OMPL's resolution
-    resolution: float = 0.02
-    # rad: the longest edge a tree grows (RRT planners). 20 held-out scenes,
-    # RRTConnect: 0.5 → p50 11 ms, path 2.12 rad; 1 → 7 ms, 2.56; 2 → 5 ms,
-    # 3.73; OMPL's own default (20 % of the extent, 3 rad) → 7 ms, 5.54
-    range: float = 1.0
-    # optimizing planners: motion checks after the first solution before they stop
-    improve_motions: int = 200
-    # BIT*'s samples per batch, one state callback each (OMPL's default 100:
-    # 20 scenes, p50 215 ms; 50: 147 ms, the same path length)
-    batch_samples: int = 50
-    simplify: str = "reduce"
-    # configurations per checker call (Checker.chunk): a longer motion takes
-    # several, coarse to fine, stopping at the first collision (64: a `range`
-    # edge in one call)
-    motion_batch: int = 64
-    # rad: OMPL's path is cut into pieces this long before the greedy
-    # shortcuts, which then cut corners mid-edge too
-    shortcut_spacing: float = 0.5
-    # RRTConnect, which stops at its first solution: runs with seeds seed,
-    # seed + 1, ... within the one time limit, the shortest path kept (a first
-    # way round an obstacle may be long, another run's not; the optimizing
-    # planners improve their one run instead, `improve_motions`). 60 held-out
-    # scenes: paths > 85 control steps at half speed, 12 with 1 run, 7 with 3,
-    # 4 with 5 (the hand-written RRT*: 3); p50 9, 19, 30 ms
-    runs: int = 5
-    seed: int = 1  # OMPL's seed, > 0 (OMPL takes no 0)
-
-    def __post_init__(self) -> None:
-        if self.planner not in PLANNERS:
-            raise ValueError(f"planner={self.planner!r} is not an OMPL planner here; choose one of {sorted(PLANNERS)}")
-        if self.simplify not in SIMPLIFY:
-            raise ValueError(f"simplify={self.simplify!r}; choose one of {SIMPLIFY}")
-        for name in ("time_limit", "resolution", "range", "shortcut_spacing"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
-        if self.margin < 0:
-            raise ValueError(f"margin={self.margin}: must be >= 0")
-        if self.improve_motions < 0:
-            raise ValueError(f"improve_motions={self.improve_motions}: must be >= 0")
-        if self.motion_batch < 16 or self.motion_batch & (self.motion_batch - 1):
-            raise ValueError(f"motion_batch={self.motion_batch}: must be a power of two >= 16 (the checker's sizes)")
-        if self.batch_samples < 1:
-            raise ValueError(f"batch_samples={self.batch_samples}: must be >= 1")
-        if self.runs < 1:
-            raise ValueError(f"runs={self.runs}: must be >= 1")
-        if self.seed < 1:
-            raise ValueError(f"seed={self.seed}: OMPL's seed must be >= 1")
 
 
 @dataclasses.dataclass

@@ -20,7 +20,6 @@ through them would leave the checked lines).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import NamedTuple
 
@@ -32,49 +31,10 @@ from scipy.interpolate import BSpline, make_interp_spline
 
 from armjax.envs.base import Env
 from armjax.planning.checker import Checker, densify
+from armjax.planning.config import SplineConfig, TimingConfig
 
 # a point this close to the previous one adds no path (rad)
 _SAME = 1e-9
-
-
-@dataclasses.dataclass(frozen=True)
-class SplineConfig:
-    # rad: the longest gap between control points along the polyline, loosest
-    # first; tighter ones hug the polyline closer where a looser curve cuts
-    # into the margin
-    spacings: tuple[float, ...] = (0.3, 0.15, 0.075)
-    samples: int = 200  # curve samples, densified to the checker's resolution for the check
-    degree: int = 3  # cubic: continuous acceleration along the path
-
-    def __post_init__(self) -> None:
-        if not self.spacings or any(s <= 0 for s in self.spacings):
-            raise ValueError(f"spacings={self.spacings}: need at least one, each > 0")
-        if self.samples < 2:
-            raise ValueError(f"samples={self.samples}: must be >= 2")
-        if not 1 <= self.degree <= 5:
-            raise ValueError(f"degree={self.degree}: must be in 1..5")
-
-
-@dataclasses.dataclass(frozen=True)
-class TimingConfig:
-    # fractions of env.config.velocity_limits and rad/s², every joint. Played
-    # in 2 s held-out episodes (benchmarks/planners.py, 40 scenes, RRTConnect
-    # paths): 0.5 and 4 rad/s² time out in 12 (70 % success); 1.0 and 8 (full
-    # speed reached in 0.33-0.39 s) succeed in 95 % without a collision, the
-    # ramps keeping the arm on its targets; 1.0 and 20 collide in 5 %. A
-    # choice for the simulated arm, not a datasheet figure.
-    velocity_scale: float = 1.0
-    acceleration: float = 8.0
-    # rad of path between TOPP-RA's gridpoints: half the checker's resolution,
-    # where the limits hold between gridpoints to within 6 % (then slowed to them)
-    grid_step: float = 0.01
-
-    def __post_init__(self) -> None:
-        if not 0 < self.velocity_scale <= 1:
-            raise ValueError(f"velocity_scale={self.velocity_scale}: must be in (0, 1]")
-        for name in ("acceleration", "grid_step"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name}={getattr(self, name)}: must be > 0")
 
 
 class Trajectory(NamedTuple):
