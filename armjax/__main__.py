@@ -6,12 +6,14 @@
     python -m armjax deploy {export,safety} runs/<name> ...
     python -m armjax mjcf convert <urdf> -o <xml>
     python -m armjax acm [--model aubo_i5]           # the arm's allowed-collision matrix
+    python -m armjax plan bank -o banks/<file>.npz [key=value ...]    # plan arm_track's training scenes
+    python -m armjax plan run runs/<tracking policy> [key=value ...]  # the planner-guided stack, held out
 """
 
 import importlib
 import sys
 
-COMMANDS = ("train", "evaluate", "scenes", "deploy", "mjcf", "acm")
+COMMANDS = ("train", "evaluate", "scenes", "deploy", "mjcf", "acm", "plan")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,14 +1,17 @@
 """The planner-guided stack: scene banks from Cartesian targets, played by
 the tracking task (its env: tests/test_env_track.py)."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from armjax import envs
-from armjax.planning import CheckConfig, Checker, stack
-from armjax.planning.__main__ import main as planning_main
+from armjax.cli.plan import main as plan_main
+from armjax.planning import CheckConfig, Checker, bank as banks, stack
+from armjax.planning.__main__ import translate
 from armjax.planning.bank import plan_bank
 
 SCENES = 4  # the `planned` fixture's (tests/conftest.py)
@@ -82,16 +85,57 @@ def test_a_push_moves_the_joints_and_their_targets_once(planned):
     assert int(state.info["step"]) == 5
 
 
+@pytest.mark.parametrize("argv, message", [
+    ([], "choose a command, bank or run"),
+    (["plot"], "unknown command 'plot'; choose a command, bank or run"),
+    (["bank"], "the following arguments are required: -o/--output"),
+    (["bank", "-o", "b.npz", "planning.workers"], "'planning.workers' is not a key=value override"),
+    (["run", "runs/x", "--video-episodes", "0"], "--video-episodes=0: must be >= 1"),
+    (["bank", "-o", "b.npz", "planning.scenes=0"], "planning.scenes=0: must be >= 1"),
+    (["bank", "-o", "b.npz", "planning.ompl.planner=Dijkstra"], "planning.ompl.planner='Dijkstra'; choose one of"),
+    (["bank", "-o", "b.npz", "planning.timing.acceleration=0"], "planning.timing.acceleration=0.0: must be > 0"),
+    (["bank", "-o", "b.npz", "planning.scene_seed=7000001"], "planning.scene_seed=7000001 is the held-out"),
+    (["bank", "-o", "b.npz", "planning.nope=1"], "unknown option planning.nope"),
+    (["run", "runs/x", "env=arm_reach_nowhere"], "env=arm_reach_nowhere"),
+    (["run", "runs/x", "planning.workers=0"], "planning.workers=0: must be >= 1"),
+    (["run", "/nonexistent/run"], "/nonexistent/run"),
+])
+def test_bad_plan_arguments_are_one_clear_error(argv, message, capsys):
+    assert plan_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and len(err.splitlines()) == 1 and message in err, err
 
 
-def test_bad_planning_arguments_are_clear_errors(tmp_path, capsys):
-    assert planning_main(["bank", "-o", str(tmp_path / "b.npz"), "--scenes", "0"]) == 2
-    assert "--scenes=0: must be >= 1" in capsys.readouterr().err
-    assert planning_main(["bank", "-o", str(tmp_path / "b.npz"), "--planner", "Dijkstra"]) == 2
-    assert "planner='Dijkstra'" in capsys.readouterr().err
-    assert planning_main(["run", str(tmp_path), "--task", "arm_reach_nowhere"]) == 2
-    assert "unknown environment 'arm_reach_nowhere'" in capsys.readouterr().err
-    assert planning_main(["bank", "-o", str(tmp_path / "b.npz"), "--acceleration", "0"]) == 2
-    assert "acceleration=0.0: must be > 0" in capsys.readouterr().err
-    assert planning_main(["run", str(tmp_path), "--workers", "0"]) == 2
-    assert "--workers=0: must be >= 1" in capsys.readouterr().err
+def test_planning_overrides_reach_the_planner(planned, tmp_path, monkeypatch, capsys):
+    """`python -m armjax plan bank` with planning.* set plans the `planned`
+    fixture's scenes (its seed and count, so its compiled programs serve)
+    with them: at half the acceleration each trajectory takes longer."""
+    _, _, bank, stats, _ = planned
+    seen = []
+
+    def spy(env, scene, ompl, goals, spline, timing):
+        seen.append((env.config.name, ompl, timing))
+        return real(env, scene, ompl, goals, spline, timing)
+
+    real = banks.plan_trajectory
+    monkeypatch.setattr(banks, "plan_trajectory", spy)
+    path = tmp_path / "bank.npz"
+    argv = ["bank", "-o", str(path), f"planning.scenes={SCENES}", "planning.ompl.time_limit=60",
+            "planning.timing.acceleration=4"]
+    assert plan_main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["env"], summary["seed"], summary["scenes"]) == (stack.HELD_OUT_TASK, 1, SCENES)
+    assert [(name, ompl.time_limit, timing.acceleration) for name, ompl, timing in seen] == [
+        (stack.HELD_OUT_TASK, 60.0, 4.0)] * SCENES
+    slow = np.load(path)
+    assert stats.planned.all() and len(slow["start"]) == SCENES
+    np.testing.assert_array_equal(slow["start"], bank["start"])
+    assert (slow["length"] > bank["length"]).all()
+
+
+def test_the_old_command_line_becomes_the_new_one():
+    assert translate(["bank", "--env", "arm_reach_obstacles_workspace", "-o", "b.npz", "--scenes", "64",
+                      "--workers", "2"]) == ["bank", "env=arm_reach_obstacles_workspace", "-o", "b.npz",
+                                             "planning.scenes=64", "planning.workers=2"]
+    assert translate(["run", "runs/x", "--task", "t", "--acceleration", "4", "--hard", "--json", "o.json"]) == [
+        "run", "runs/x", "env=t", "planning.timing.acceleration=4", "planning.hard=true", "--json", "o.json"]

@@ -2,7 +2,11 @@
 
 `write_training_bank` plans the scenes `arm_track` trains on; `run` plays a
 trained tracking policy on the held-out obstacle scenes, each one planned from
-its Cartesian target as a user's would be.
+its Cartesian target as a user's would be. Both take the task's config and
+the planning's (`planning.*`, `PlanningConfig`), as `python -m armjax plan`
+composes them:
+
+    write_training_bank(path, envs.make_config("arm_reach_obstacles"), PlanningConfig(scenes=2048))
 """
 
 from __future__ import annotations
@@ -18,11 +22,11 @@ import numpy as np
 from armjax import envs, scenes
 from armjax.artifacts import load_run
 from armjax.envs.base import Env, State
+from armjax.envs.reach import ReachConfig
 from armjax.envs.track import bank as track
 from armjax.evaluate import make_actor, rollout_episodes
-from armjax.planning.bank import BankConfig, BankStats, plan_bank, select
-from armjax.planning.planners import OMPLConfig
-from armjax.planning.trajectory import TimingConfig
+from armjax.planning.bank import BankStats, plan_bank, select
+from armjax.planning.config import BankConfig, OMPLConfig, PlanningConfig, TimingConfig
 from armjax.render import episode_frames, write_video
 
 
@@ -30,16 +34,23 @@ from armjax.render import episode_frames, write_video
 HELD_OUT_TASK = "arm_reach_obstacles"
 
 
-def write_training_bank(path: Path, env_name: str, n: int, seed: int, config: BankConfig = BankConfig(),
-                        workers: int = 1) -> dict[str, Any]:
-    """Plans `n` scenes of `env_name` from `seed` (over `workers` processes)
-    and writes those with a plan to `path`."""
-    if seed == scenes.HELDOUT_SEED:
-        raise ValueError(f"--seed={seed} is the held-out scenes' seed; train on other scenes")
-    env = envs.make(env_name)
-    bank, stats = plan_bank(env, scenes.scene_set(env, n, seed), config, workers=workers)
+def task_env(task: ReachConfig) -> Env:
+    """The env of a task's config: its family's env class (`envs.FAMILIES`)."""
+    return envs.FAMILIES[task.family].env(task)
+
+
+def write_training_bank(path: Path, task: ReachConfig, planning: PlanningConfig = PlanningConfig()
+                        ) -> dict[str, Any]:
+    """Plans `planning.scenes` scenes of `task` from `planning.scene_seed`
+    (over `planning.workers` processes) and writes those with a plan to `path`."""
+    if planning.scene_seed == scenes.HELDOUT_SEED:
+        raise ValueError(f"planning.scene_seed={planning.scene_seed} is the held-out scenes' seed; "
+                         "train on other scenes")
+    env = task_env(task)
+    bank, stats = plan_bank(env, scenes.scene_set(env, planning.scenes, planning.scene_seed), planning.bank,
+                            workers=planning.workers)
     track.save_bank(path, select(bank, stats.planned))
-    return {"bank": str(path), "env": env_name, "seed": seed, **stats.summary()}
+    return {"bank": str(path), "env": task.name, "seed": planning.scene_seed, **stats.summary()}
 
 
 def held_out(env: Env, n: int, hard: bool) -> State:
@@ -146,28 +157,29 @@ def write_stack_video(env: Env, act: Callable[[State, jax.Array], jax.Array], st
     return Path(path)
 
 
-def run(run_dir: Path, episodes: int, hard: bool, config: BankConfig = BankConfig(),
-        video: Path | None = None, video_episodes: int = 4, task: str = HELD_OUT_TASK,
-        workers: int = 1) -> dict[str, Any]:
-    """The whole stack on the held-out scenes of `task` (planned over
-    `workers` processes): figures of the tracking policy and of the planning
-    that fed it."""
-    envs.make_config(task)  # an unknown task fails before the policy loads
+def run(run_dir: Path, task: ReachConfig | None = None, planning: PlanningConfig = PlanningConfig(),
+        video: Path | None = None, video_episodes: int = 4) -> dict[str, Any]:
+    """The whole stack on `planning.episodes` held-out scenes of `task`
+    (default: HELD_OUT_TASK's preset), planned over `planning.workers`
+    processes: figures of the tracking policy and of the planning that fed it.
+    The scenes are simulated with the policy's own physics backend."""
+    task = envs.make_config(HELD_OUT_TASK) if task is None else task
     policy_run = load_run(run_dir)
     if getattr(policy_run.env, "bank", None) is None:
         raise ValueError(f"{run_dir} is not a tracking policy (its env follows no bank of plans)")
-    plain = envs.make(task, physics=policy_run.env.config.physics)
-    held = held_out(plain, episodes, hard)
-    bank, stats = plan_bank(plain, held, config, workers=workers)
+    plain = task_env(dataclasses.replace(task, physics=policy_run.env.config.physics))
+    held = held_out(plain, planning.episodes, planning.hard)
+    bank, stats = plan_bank(plain, held, planning.bank, workers=planning.workers)
 
     env, states = tracking_states(policy_run.env, bank, Path(run_dir))
     act = make_actor(policy_run.trainer, policy_run.params, policy_run.obs_stats, True)
     result = play(env, act, states)
     if video is not None:
         write_stack_video(env, act, jax.tree.map(lambda x: x[:video_episodes], states), bank, video)
-    return {"task": task, "episodes": int(len(bank["start"])), "hard": hard, "planner": config.ompl.planner,
-            **stats.summary(), "tracking": result}
+    return {"task": task.name, "episodes": int(len(bank["start"])), "hard": planning.hard,
+            "planner": planning.ompl.planner, **stats.summary(), "tracking": result}
 
 
-__all__ = ["HELD_OUT_TASK", "BankConfig", "BankStats", "OMPLConfig", "Pushed", "TimingConfig", "held_out", "open_loop",
-           "play", "run", "straight_blocked", "tracking_states", "write_stack_video", "write_training_bank"]
+__all__ = ["HELD_OUT_TASK", "BankConfig", "BankStats", "OMPLConfig", "PlanningConfig", "Pushed", "TimingConfig",
+           "held_out", "open_loop", "play", "run", "straight_blocked", "task_env", "tracking_states",
+           "write_stack_video", "write_training_bank"]
