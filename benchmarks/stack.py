@@ -6,9 +6,9 @@
 
 The three shipped commands, each in a fresh process and timed from outside:
 
-    python -m armjax.planning bank --env arm_reach_obstacles_workspace -o <bank> --workers W
+    python -m armjax plan bank -o <bank> env=arm_reach_obstacles_workspace planning.workers=W
     python train.py env=arm_track_workspace env.track.bank=<bank> seed=S
-    python -m armjax.planning run <run> --task arm_reach_obstacles_workspace --acceleration 4 --workers W
+    python -m armjax plan run <run> env=arm_reach_obstacles_workspace planning.timing.acceleration=4 planning.workers=W
 
 The bank does not depend on the policy's seed, so it is planned once and its
 time is counted in every seed's recipe (`wall_s` = bank + training + run).
@@ -44,9 +44,9 @@ def run_seed(seed: int, bank: Path, bank_s: float, runs_dir: Path, args: argpars
                             *args.overrides], args.timeout, ROOT)
     summary = json.loads((runs_dir / name / "summary.json").read_text())
     out = runs_dir / f"{name}-run.json"
-    run_s, _ = run_timed([sys.executable, "-m", "armjax.planning", "run", str(runs_dir / name), "--task", TASK,
-                          "--acceleration", "4", "--workers", str(args.workers), "--episodes", str(args.episodes),
-                          "--json", str(out)], args.timeout, ROOT)
+    run_s, _ = run_timed([sys.executable, "-m", "armjax", "plan", "run", str(runs_dir / name), "--json", str(out),
+                          f"env={TASK}", "planning.timing.acceleration=4", f"planning.workers={args.workers}",
+                          f"planning.episodes={args.episodes}"], args.timeout, ROOT)
     stack = json.loads(out.read_text())
     tracking = stack["tracking"]
     return {
@@ -75,8 +75,8 @@ def main() -> None:
         runs_dir = (args.runs_dir or Path(tmp)).resolve()
         runs_dir.mkdir(parents=True, exist_ok=True)
         bank = runs_dir / f"{TRACK}.npz"
-        bank_s, _ = run_timed([sys.executable, "-m", "armjax.planning", "bank", "--env", TASK, "-o", str(bank),
-                               "--scenes", str(args.scenes), "--workers", str(args.workers)], args.timeout, ROOT)
+        bank_s, _ = run_timed([sys.executable, "-m", "armjax", "plan", "bank", "-o", str(bank), f"env={TASK}",
+                               f"planning.scenes={args.scenes}", f"planning.workers={args.workers}"], args.timeout, ROOT)
         rows = []
         for seed in args.seeds:
             rows.append(run_seed(seed, bank, bank_s, runs_dir, args))
