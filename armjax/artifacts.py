@@ -23,8 +23,8 @@ import numpy as np
 import yaml
 from flax import serialization
 
-from armjax import checkpoint, envs
-from armjax.config import build
+from armjax import checkpoint, config
+from armjax.config import TrainConfig, build
 from armjax.envs.base import Env
 from armjax.normalize import RunningStats
 from armjax.ppo import Trainer, TrainState
@@ -34,7 +34,7 @@ from armjax.spaces.base import ActionSpace
 class Run(NamedTuple):
     """A trained (or training) run: its config, task, policy and latest state."""
 
-    config: dict
+    config: TrainConfig
     env: Env
     space: ActionSpace
     trainer: Trainer
@@ -44,17 +44,18 @@ class Run(NamedTuple):
     directory: Path | None
 
 
-def read_config(run_dir: Path) -> dict:
-    """A run's config.yaml; env settings held flat come back grouped (`armjax.envs.nested`)."""
+def read_config(run_dir: Path) -> TrainConfig:
+    """A run's config.yaml, in whatever layout it was written (`armjax.envs.nested_run`)."""
     path = Path(run_dir) / "config.yaml"
     if not path.exists():
         raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml)")
-    return envs.nested_run(yaml.safe_load(path.read_text()))
+    return config.load(path)
 
 
-def write_config(run_dir: Path, cfg: dict) -> None:
+def write_config(run_dir: Path, options: dict) -> None:
+    """`options` (a config's plain form, `armjax.config.to_dict`) as the run's config.yaml."""
     Path(run_dir).mkdir(parents=True, exist_ok=True)
-    (Path(run_dir) / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    (Path(run_dir) / "config.yaml").write_text(yaml.safe_dump(options, sort_keys=False))
 
 
 def read_metrics(run_dir: Path) -> dict[str, np.ndarray]:
@@ -70,7 +71,7 @@ def load_run(run_dir: Path) -> Run:
     if not checkpoint.steps(run_dir / "checkpoints"):
         raise FileNotFoundError(f"{run_dir} holds no checkpoint yet")
     env, space, trainer = build(cfg, devices=1)  # any device count's checkpoints fit one
-    template = jax.jit(trainer.init)(jax.random.PRNGKey(int(cfg["seed"])))
+    template = jax.jit(trainer.init)(jax.random.PRNGKey(cfg.seed))
     with contextlib.closing(checkpoint.manager(run_dir / "checkpoints")) as mngr:
         state, _, skipped = checkpoint.restore_valid(mngr, template)
     report_skipped(skipped)

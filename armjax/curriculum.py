@@ -65,12 +65,6 @@ class CurriculumState:
         return self.average / jnp.maximum(self.weight, 1e-8)
 
 
-def make_config(options: dict | None) -> CurriculumConfig:
-    """A CurriculumConfig from the `curriculum` config group (or None: off)."""
-    opts = {k: v for k, v in (options or {}).items() if k != "name"}
-    return schema.build(CurriculumConfig, opts, "curriculum")
-
-
 def stage_table(config: CurriculumConfig, default_task: dict[str, jax.Array]) -> dict[str, jax.Array]:
     """Task parameters per stage, (num_stages,) arrays, over the env's defaults."""
     for i, stage in enumerate(config.stages):

@@ -34,15 +34,28 @@ from armjax.spaces.base import ActionSpace
 AXIS = "devices"
 
 
-def initialize_distributed(cfg: dict | None) -> bool:
-    """Starts JAX's distributed runtime if `cfg["enabled"]`; True when it runs.
+@dataclasses.dataclass(frozen=True)
+class DistributedConfig:
+    """JAX's multi-host runtime: one `python train.py ... distributed.enabled=true`
+    per host, run_name set, runs_dir on storage every host shares. Unset
+    fields come from the cluster's environment (SLURM, Open MPI, ...)."""
+
+    enabled: bool = False
+    coordinator_address: str | None = None  # host:port of process 0
+    num_processes: int | None = None
+    process_id: int | None = None
+
+
+def initialize_distributed(config: DistributedConfig) -> bool:
+    """Starts JAX's distributed runtime if `config.enabled`; True when it runs.
 
     Unset fields are left to JAX, which reads them from the cluster's
     environment where it can (SLURM, Open MPI, Kubernetes, Cloud TPU).
     """
-    if not cfg or not cfg.get("enabled"):
+    if not config.enabled:
         return False
-    kwargs = {k: cfg[k] for k in ("coordinator_address", "num_processes", "process_id") if cfg.get(k) is not None}
+    kwargs = {k: getattr(config, k) for k in ("coordinator_address", "num_processes", "process_id")
+              if getattr(config, k) is not None}
     jax.distributed.initialize(**kwargs)
     return True
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from armjax import artifacts, checkpoint, parallel
 from armjax.compile_cache import enable_compile_cache
-from armjax.config import build, plain, ppo_config, validate
+from armjax.config import TrainConfig, build, to_dict
 from armjax.envs.base import Env
 from armjax.evaluate import evaluate, jit_evaluation
 from armjax.ppo import Trainer, TrainState
@@ -58,7 +58,7 @@ class Finished(Exception):
 class Training:
     """A run being trained: what `prepare` and `compile_programs` set up for `loop`."""
 
-    cfg: dict
+    cfg: TrainConfig
     run_dir: Path
     resume: bool
     primary: bool  # the process that writes files other than checkpoints
@@ -78,48 +78,48 @@ class Training:
     times: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
-def schedule(cfg: dict) -> tuple[int, int, int]:
+def schedule(cfg: TrainConfig) -> tuple[int, int, int]:
     """(iterations per compiled call, iterations in all, checkpoint interval)."""
-    pc = ppo_config(cfg)
-    chunk = max(1, min(int(cfg["chunk_iterations"]), pc.num_iterations))
-    total = math.ceil(pc.num_iterations / chunk) * chunk
-    return chunk, total, max(chunk, math.ceil(int(cfg["checkpoint_every"]) / chunk) * chunk)
+    iterations = cfg.ppo.num_iterations
+    chunk = max(1, min(cfg.chunk_iterations, iterations))
+    total = math.ceil(iterations / chunk) * chunk
+    return chunk, total, max(chunk, math.ceil(cfg.checkpoint_every / chunk) * chunk)
 
 
-def prepare(cfg: Any) -> Training:
-    """The run's validated config and directory (nothing is written yet): a
-    new run's, or `resume=`'s saved config with its continuation settings."""
+def prepare(cfg: TrainConfig) -> Training:
+    """The run's directory and schedule (nothing is written yet): a new
+    run's, or `resume=`'s (`compose` gives its saved config, continued)."""
     t_start = time.perf_counter()
-    # first: resolving the rest of the config already starts JAX's backend
-    parallel.initialize_distributed(plain(cfg.get("distributed") or {}))
-    cfg = plain(cfg)
-    validate(cfg)
+    if not isinstance(cfg, TrainConfig):
+        raise TypeError(f"train() takes a TrainConfig (armjax.config.compose([...])), not {type(cfg).__name__}")
+    parallel.initialize_distributed(cfg.distributed)
     # with several processes (hosts) every one runs this function; the
     # first alone writes files other than checkpoints (Orbax coordinates those)
     primary = jax.process_index() == 0
-    if cfg.get("resume"):
-        s = Training(cfg, Path(cfg["resume"]), True, primary, t_start)
+    if cfg.resume:
+        s = Training(cfg, Path(cfg.resume), True, primary, t_start)
         s.chunk, s.total_iters, s.ckpt_every = schedule(cfg)
         done = checkpoint.steps(s.run_dir / "checkpoints")
         at = done[-1] if done else 0
         if at >= s.total_iters:
-            raise Finished(f"{s.run_dir} has finished: {at} iterations of {cfg['total_env_steps']:.4g} env "
-                           f"steps. To train on, resume with more steps: python train.py resume={s.run_dir} "
-                           f"total_env_steps=<more than {cfg['total_env_steps']:.4g}>")
+            steps = cfg.ppo.total_env_steps
+            raise Finished(f"{s.run_dir} has finished: {at} iterations of {steps:.4g} env steps. To train on, "
+                           f"resume with more steps: python train.py resume={s.run_dir} "
+                           f"ppo.total_env_steps=<more than {steps:.4g}>")
         # an extended run may resume between chunks: whole chunks must end at the end
         s.chunk = max(k for k in range(1, s.chunk + 1) if (s.total_iters - at) % k == 0)
-        s.ckpt_every = max(s.chunk, math.ceil(int(cfg["checkpoint_every"]) / s.chunk) * s.chunk)
+        s.ckpt_every = max(s.chunk, math.ceil(cfg.checkpoint_every / s.chunk) * s.chunk)
         return s
-    if jax.process_count() > 1 and not cfg.get("run_name"):
+    if jax.process_count() > 1 and not cfg.run_name:
         raise ValueError("run_name=null with several processes: name the run, so that every process "
                          "writes to the same run directory")
-    if cfg.get("init_from") and not (Path(cfg["init_from"]) / "checkpoints").exists():
-        raise FileNotFoundError(f"init_from={cfg['init_from']}: no checkpoints there")
-    name = cfg.get("run_name") or f"{cfg['env']['name']}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
-    run_dir = Path(cfg["runs_dir"]) / name
+    if cfg.init_from and not (Path(cfg.init_from) / "checkpoints").exists():
+        raise FileNotFoundError(f"init_from={cfg.init_from}: no checkpoints there")
+    name = cfg.run_name or f"{cfg.env.name}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    run_dir = Path(cfg.runs_dir) / name
     if (run_dir / "checkpoints").exists():
         raise FileExistsError(f"{run_dir} already holds a run; use resume={run_dir} or another run_name")
-    s = Training({**cfg, "run_name": name}, run_dir, False, primary, t_start)
+    s = Training(dataclasses.replace(cfg, run_name=name), run_dir, False, primary, t_start)
     s.chunk, s.total_iters, s.ckpt_every = schedule(cfg)
     return s
 
@@ -130,17 +130,17 @@ def compile_programs(s: Training) -> None:
     on a worker (on an accelerator the evaluation's compile may run on into
     training, whose host cores are idle). `init_from` is checked first."""
     cfg = s.cfg
-    enable_compile_cache(cfg.get("compile_cache"))
+    enable_compile_cache(cfg.compile_cache)
     s.env, s.space, s.trainer = build(cfg)
-    key = jax.random.PRNGKey(int(cfg["seed"]))
+    key = jax.random.PRNGKey(cfg.seed)
     traced_init = jax.jit(s.trainer.init).trace(key)
     shapes = traced_init.out_info
-    if cfg.get("init_from") and not s.resume:
-        s.warm = artifacts.warm_start(shapes, Path(cfg["init_from"]))
+    if cfg.init_from and not s.resume:
+        s.warm = artifacts.warm_start(shapes, Path(cfg.init_from))
     s.pool = ThreadPoolExecutor(1)
     init = s.pool.submit(lambda: jax.block_until_ready(traced_init.lower().compile()(key)))
     lower = lowerings(s.env, s.trainer, cfg, shapes, s.chunk)
-    if int(cfg["eval_episodes"]) > 0:  # 0 skips the final evaluation (and its compile)
+    if cfg.eval_episodes > 0:  # 0 skips the final evaluation (and its compile)
         s.evaluate_program = s.pool.submit(lambda: lower["evaluate"]().compile())
     t0 = time.perf_counter()
     lowered = lower["iterate"]()
@@ -152,19 +152,19 @@ def compile_programs(s: Training) -> None:
     s.state = init.result()
 
 
-def lowerings(env: Env, trainer: Trainer, cfg: dict, shapes: Any, chunk: int) -> dict[str, Callable[[], Any]]:
+def lowerings(env: Env, trainer: Trainer, cfg: TrainConfig, shapes: Any, chunk: int) -> dict[str, Callable[[], Any]]:
     """`{"evaluate", "iterate"}`: each program a start compiles besides
     `init`, as a call that traces and lowers it from the state's `shapes`."""
     # the evaluation runs on one device, from host copies of the (replicated) policy
     policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
-    evaluate = jit_evaluation(env, trainer, int(cfg["eval_episodes"]))
+    evaluate = jit_evaluation(env, trainer, cfg.eval_episodes)
     iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0)
     return {"evaluate": lambda: evaluate.lower(*policy, _eval_key(cfg)),
             "iterate": lambda: iterate.lower(shapes, chunk)}
 
 
-def _eval_key(cfg: dict) -> jax.Array:
-    return jax.random.PRNGKey(int(cfg["eval_seed"]))
+def _eval_key(cfg: TrainConfig) -> jax.Array:
+    return jax.random.PRNGKey(cfg.eval_seed)
 
 
 def restore(s: Training, mngr: Any) -> int | None:
@@ -186,7 +186,7 @@ def start(s: Training) -> tuple[Any, int | None]:
     """The run directory, its config and the restored state: (manager, resumed at)."""
     if s.primary:
         s.created = not s.run_dir.exists()
-        artifacts.write_config(s.run_dir, s.cfg)
+        artifacts.write_config(s.run_dir, to_dict(s.cfg))
     mngr = checkpoint.manager(s.run_dir / "checkpoints")
     try:
         return mngr, restore(s, mngr)
@@ -209,7 +209,7 @@ class Progress:
         self.log, self.last, self.t_last = log, {}, 0.0
         self.steps = s.trainer.config.steps_per_iteration
         self.bar = None
-        if s.primary and s.cfg.get("progress", True):
+        if s.primary and s.cfg.progress:
             from tqdm.auto import tqdm
 
             self.bar = tqdm(total=s.total_iters * self.steps, initial=start_iter * self.steps, unit="step",
@@ -351,7 +351,7 @@ def _diverged_message(s: Training, mngr: Any, problem: str) -> str:
     checkpoint.wait(mngr)
     last = mngr.latest_step()
     where = (f"the last good checkpoint is {s.run_dir / 'checkpoints' / str(last)} (iteration {last}); continue "
-             f"from it with a lower learning rate: python train.py env={s.cfg['env']['name']} "
+             f"from it with a lower learning rate: python train.py env={s.cfg.env.name} "
              f"init_from={s.run_dir} ppo.learning_rate=<lower>") if last is not None else "no checkpoint was written"
     return f"training diverged at {problem}; {where}"
 def finish(s: Training) -> dict | None:
@@ -360,20 +360,20 @@ def finish(s: Training) -> dict | None:
     result = None
     policy = jax.device_get((s.state.params, s.state.obs_stats))
     if s.evaluate_program is not None:
-        result = evaluate(s.env, s.trainer, *policy, _eval_key(s.cfg), int(s.cfg["eval_episodes"]),
+        result = evaluate(s.env, s.trainer, *policy, _eval_key(s.cfg), s.cfg.eval_episodes,
                           s.evaluate_program.result())
         if s.primary:
             (s.run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
     s.times["eval_s"] = time.perf_counter() - t
     t = time.perf_counter()
-    if s.cfg.get("video") and s.primary:
+    if s.cfg.video and s.primary:
         run = artifacts.Run(s.cfg, s.env, s.space, s.trainer, s.state, *policy, s.run_dir)
         render_policy_video(run, s.run_dir / "video.mp4")
     s.times["video_s"] = time.perf_counter() - t
     return result
 
 
-def train(cfg: Any) -> dict:
+def train(cfg: TrainConfig) -> dict:
     """Runs (or resumes) a training run; returns its summary.
 
     Raises `Finished` for a run already trained to its end, `Interrupted`
@@ -412,7 +412,7 @@ def _summary(s: Training, it: int, start_iter: int, resumed_at: int | None, last
     pc, t = s.trainer.config, s.times
     return {
         "run_dir": str(s.run_dir),
-        "env": s.cfg["env"]["name"],
+        "env": s.cfg.env.name,
         "physics": s.env.physics.name,
         "action_space": s.space.name,
         "num_envs": pc.num_envs,

@@ -37,7 +37,7 @@ def check_keys(cls: type, options: dict, where: str) -> None:
     valid = [f.name for f in dataclasses.fields(cls)]
     bad = sorted(set(options) - set(valid))
     if bad:
-        raise ValueError(f"unknown {where} option(s) {bad}; valid: {', '.join(valid)}")
+        raise ValueError(f"unknown {where + ' ' if where else ''}option(s) {bad}; valid: {', '.join(valid)}")
 
 
 def _tuples(value: Any, hint: Any) -> Any:
@@ -60,27 +60,44 @@ def _is_tuple(hint: Any) -> bool:
 
 
 def build(cls: type[T], options: dict, where: str) -> T:
-    """`cls` from its defaults with `options` over them (dict fields merge
-    key by key, so `{"reward_scales": {"success": 5}}` changes one scale;
-    a dataclass field takes a dict of its own fields' changes the same way)."""
-    return _over(cls(), options, where)
+    """`cls` from its defaults with `options` over them, constructed once
+    (dict fields merge key by key, so `{"reward_scales": {"success": 5}}`
+    changes one scale; a dataclass field takes a dict of its own fields'
+    changes the same way)."""
+    check_keys(cls, options, where)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    return cls(**{k: _value(fields[k], hints[k], v, f"{where} {k}".strip()) for k, v in options.items()})
 
 
-def _over(defaults: T, options: dict, where: str) -> T:
-    """`defaults` (a dataclass instance) with `options` over it."""
-    cls = type(defaults)
+def over(config: T, options: dict, where: str) -> T:
+    """`config` (a dataclass instance) with `options` over it, as `build` lays them over the defaults."""
+    cls = type(config)
     check_keys(cls, options, where)
     hints = typing.get_type_hints(cls)
     values = {}
     for k, v in options.items():
-        default = getattr(defaults, k)
-        if dataclasses.is_dataclass(default) and isinstance(v, dict):
-            values[k] = _over(default, v, f"{where} {k}")
-            continue
-        if isinstance(default, dict) and isinstance(v, dict):
-            v = merge(default, v)
-        values[k] = _tuples(v, hints[k])
-    return dataclasses.replace(defaults, **values)
+        current = getattr(config, k)
+        if dataclasses.is_dataclass(current) and isinstance(v, dict):
+            values[k] = over(current, v, f"{where} {k}".strip())
+        else:
+            values[k] = _tuples(merge(current, v) if isinstance(current, dict) and isinstance(v, dict) else v,
+                                hints[k])
+    return dataclasses.replace(config, **values)
+
+
+def _value(field: dataclasses.Field, hint: Any, value: Any, where: str) -> Any:
+    """A field's value from its option: a dict builds a dataclass field's
+    type and merges over a dict field's default."""
+    if not isinstance(value, dict):
+        return _tuples(value, hint)
+    if dataclasses.is_dataclass(field.default):
+        return over(field.default, value, where)
+    kind = next((h for h in (hint, *typing.get_args(hint)) if dataclasses.is_dataclass(h)), None)
+    if kind is not None:
+        return build(kind, value, where)
+    default = field.default_factory() if field.default_factory is not dataclasses.MISSING else field.default
+    return merge(default, value) if isinstance(default, dict) else dict(value)
 
 
 def as_dict(config: Any) -> dict:

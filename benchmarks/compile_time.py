@@ -25,6 +25,7 @@ medians over `--repeats` runs of each compile.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 from typing import Any, Callable
@@ -56,7 +57,7 @@ def timed(lower: Callable[[], Any], repeats: int) -> dict[str, float]:
 
 def program_rows(overrides: list[str], repeats: int) -> list[dict]:
     cfg = compose(overrides)
-    cfg["eval_episodes"] = int(cfg["eval_episodes"]) or 1000  # 0 would skip the evaluation's compile
+    cfg = dataclasses.replace(cfg, eval_episodes=cfg.eval_episodes or 1000)  # 0 would skip the evaluation's compile
     env, _, trainer = build(cfg)
     key = jax.random.PRNGKey(0)
     shapes = jax.jit(trainer.init).trace(key).out_info

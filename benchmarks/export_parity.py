@@ -35,7 +35,7 @@ GOAL_POINTS = 1.0  # |exported - JAX| success, percentage points
 
 def train(space: str, steps: float, runs_dir: Path, timeout: float) -> tuple[Path, float]:
     """(run directory, wall seconds) of a brief arm_reach training of `space`."""
-    cmd = [sys.executable, "train.py", "env=arm_reach", f"action_space={space}", f"total_env_steps={int(steps)}",
+    cmd = [sys.executable, "train.py", "env=arm_reach", f"action_space={space}", f"ppo.total_env_steps={int(steps)}",
            f"runs_dir={runs_dir}", f"run_name={space}", "progress=false", "video=false"]
     wall, _ = run_timed(cmd, timeout, ROOT)
     return runs_dir / space, wall
@@ -47,7 +47,7 @@ def parity(label: str, run_dir: Path, episodes: int, tmp: Path) -> dict:
     files = {"onnx": deploy.export_onnx(run, tmp / f"{label}.onnx"),
              "numpy": deploy.export_numpy(run, tmp / f"{label}.npz")}
     held_out = np.asarray(scenes.scene_set(run.env, episodes).obs)
-    row = {"policy": label, "env": run.config["env"]["name"], "space": run.space.name,
+    row = {"policy": label, "env": run.config.env.name, "space": run.space.name,
            "jax": scenes.evaluate_run(run, episodes)["success_rate"]}
     for fmt, path in files.items():
         row[fmt] = deploy.exported_success(run, deploy.load_policy(path), episodes)["success_rate"]

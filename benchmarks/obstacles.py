@@ -3,7 +3,7 @@
     python benchmarks/obstacles.py                        # env=arm_reach_obstacles, seed 0, this machine
     python benchmarks/obstacles.py --seeds 5 6 7
     python benchmarks/obstacles.py --env arm_reach --seeds 0 1 2
-    python benchmarks/obstacles.py --seeds 0 -- total_env_steps=2e5   # extra overrides (a smoke run)
+    python benchmarks/obstacles.py --seeds 0 -- ppo.total_env_steps=2e5   # extra overrides (a smoke run)
 
 Each seed runs the shipped command in a fresh process (as a user would: Python
 start-up, imports, Hydra, the compiles, training, checkpoints and the run's own

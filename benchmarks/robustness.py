@@ -53,15 +53,15 @@ def plot(rows: list[dict], out: Path) -> None:
 def lineage(run_dir: Path) -> str:
     """How a run was trained, following `init_from` back to a fresh start:
     "RB1 40M (lr 0.0005) → FT2 30M (lr 0.00025)", from each run's config.yaml."""
-    import yaml
+    from armjax.artifacts import read_config
 
     legs, seen = [], set()
     d: Path | None = run_dir
     while d is not None and (d / "config.yaml").exists() and d.resolve() not in seen:
         seen.add(d.resolve())
-        cfg = yaml.safe_load((d / "config.yaml").read_text())
-        legs.append(f"{d.name} {float(cfg['total_env_steps']) / 1e6:g}M (lr {cfg['ppo']['learning_rate']:g})")
-        d = Path(cfg["init_from"]) if cfg.get("init_from") else None
+        cfg = read_config(d)
+        legs.append(f"{d.name} {cfg.ppo.total_env_steps / 1e6:g}M (lr {cfg.ppo.learning_rate:g})")
+        d = Path(cfg.init_from) if cfg.init_from else None
     if d is not None:
         legs.append(f"{d.name} (not found)")
     return " → ".join(reversed(legs))
@@ -94,7 +94,7 @@ def main() -> None:
                 "dynamics": dyn,
                 "run": str(path),
                 "training": lineage(path),
-                "env": run.config["env"]["name"],
+                "env": run.config.env.name,
                 "success_rate": res["success_rate"],
                 "collision_rate": res["collision_rate"],
                 "min_clearance_median_m": res["min_clearance_percentiles_m"]["50"],

@@ -2,7 +2,7 @@
 
     python benchmarks/stack.py                                  # seeds 0 1, all cores
     python benchmarks/stack.py --seeds 0 --workers 2
-    python benchmarks/stack.py --scenes 64 --episodes 20 -- total_env_steps=2e5   # a smoke run
+    python benchmarks/stack.py --scenes 64 --episodes 20 -- ppo.total_env_steps=2e5   # a smoke run
 
 The three shipped commands, each in a fresh process and timed from outside:
 

@@ -24,7 +24,7 @@ import jax
 
 from armjax import envs, spaces
 from armjax.compile_cache import enable_compile_cache
-from armjax.config import compose, ppo_config
+from armjax.config import compose
 from armjax.ppo import PPOConfig, make_train
 from benchmarks.common import print_table, write_results
 from benchmarks.env_throughput import elapsed, env_runner, raw_batch_runner
@@ -32,7 +32,7 @@ from benchmarks.env_throughput import elapsed, env_runner, raw_batch_runner
 
 def shipped(task: str) -> PPOConfig:
     """The PPO settings `python train.py env=<task>` trains with."""
-    return ppo_config(compose([f"env={task}"]))
+    return compose([f"env={task}"]).ppo
 
 
 def trainer_runner(env, ppo: PPOConfig, num_envs: int, iterations: int, minibatches: int | None):

@@ -4,7 +4,9 @@ bad keys fail at once, naming the valid ones."""
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import re
 import typing
 from pathlib import Path
 
@@ -15,12 +17,12 @@ import yaml
 
 from armjax import envs, safety
 from armjax.adapters import GYMNASIUM_IDS, gymnasium_id
-from armjax.config import CONFIG_DIR, PhysicsConfig, TrainConfig, build, compose, make_env, plain, ppo_config, validate
+from armjax.config import CONFIG_DIR, TrainConfig, build, compose, from_dict, make_env, to_dict
 from armjax.curriculum import CurriculumConfig
 from armjax.envs.reach import ReachConfig
 from armjax.ppo import PPOConfig
 
-GROUP_SCHEMA = {"env": ReachConfig, "ppo": PPOConfig, "curriculum": CurriculumConfig, "physics": PhysicsConfig,
+GROUP_SCHEMA = {"env": ReachConfig, "ppo": PPOConfig, "curriculum": CurriculumConfig, "physics": ReachConfig,
                 "experiment": TrainConfig}
 
 
@@ -72,18 +74,18 @@ def test_the_obstacle_task_is_the_trained_one():
 
 def test_env_picks_its_experiment_and_the_command_line_wins():
     cfg = compose(["env=arm_reach_obstacles", "physics=mujoco"])
-    assert cfg["ppo"]["hidden"] == [128, 128] and cfg["ppo"]["anneal_lr"] is True
-    assert cfg["total_env_steps"] == 30e6 and len(cfg["curriculum"]["stages"]) == 3
-    cfg = compose(["env=arm_reach_obstacles", "physics=mujoco", "curriculum=none", "total_env_steps=1e5",
+    assert cfg.ppo.hidden == (128, 128) and cfg.ppo.anneal_lr is True
+    assert cfg.ppo.total_env_steps == 30e6 and cfg.curriculum.num_stages == 3
+    cfg = compose(["env=arm_reach_obstacles", "physics=mujoco", "curriculum=none", "ppo.total_env_steps=1e5",
                    "ppo=seed_recipe"])
-    assert cfg["curriculum"]["stages"] == [] and ppo_config(cfg).total_env_steps == 1e5
-    assert cfg["ppo"]["hidden"] == [256, 128]
+    assert cfg.curriculum.stages == () and cfg.ppo.total_env_steps == 1e5
+    assert cfg.ppo.hidden == (256, 128)
 
 
 def test_defaults_live_in_the_dataclasses():
     cfg = compose([])
-    assert ppo_config(cfg) == PPOConfig()
-    env = {k: v for k, v in cfg["env"].items() if k != "physics"}
+    assert cfg.ppo == PPOConfig()
+    env = {k: v for k, v in to_dict(cfg)["env"].items() if k != "physics"}
     preset = yaml.safe_load((CONFIG_DIR / "env" / "arm_reach.yaml").read_text())
 
     def over(config, changes):  # a group's changes replace its fields one by one
@@ -122,7 +124,7 @@ def test_every_yaml_key_exists_in_its_dataclass(path: Path):
     ("env.succes_radius=0.1", "success"),
     ("env.success.radiu=0.1", "radius"),
     ("env.track.bank=x", "obstacles"),  # arm_reach is of the reach family: no track group
-    ("totl_env_steps.x=1", "total_env_steps"),
+    ("totl_env_steps.x=1", "chunk_iterations"),
     ("action_space.options.bins=3", "init_log_std"),
 ])
 def test_unknown_keys_fail_naming_the_valid_ones(override, named):
@@ -160,12 +162,71 @@ def test_per_backend_settings_follow_the_device_the_physics_runs_on():
 
 
 def test_safety_puts_the_checker_on_every_command_and_names_a_bad_rule():
-    cfg = plain(compose(["env=arm_reach_obstacles", "safety={min_clearance: 0.02, on_jump: hold}"]))
+    cfg = compose(["env=arm_reach_obstacles", "safety={min_clearance: 0.02, on_jump: hold}"])
     env = make_env(cfg)
     assert isinstance(env, safety.SafeEnv) and env.rules.min_clearance == 0.02 and env.rules.on_jump == "hold"
-    assert not isinstance(make_env(plain(compose(["env=arm_reach_obstacles"]))), safety.SafeEnv)
+    assert not isinstance(make_env(compose(["env=arm_reach_obstacles"])), safety.SafeEnv)
     for bad, message in (("safety={min_clearence: 0.02}", r"unknown safety option\(s\) \['min_clearence'\]; valid: "),
                          ("safety={on_jump: explode}", "on_jump='explode': choose one of clamp, scale, hold"),
                          ("safety=3", "safety=3: give the checker's rules as a mapping")):
         with pytest.raises(ValueError, match=message):
-            validate(plain(compose(["env=arm_reach_obstacles", bad])))
+            compose(["env=arm_reach_obstacles", bad])
+
+
+CONFIG_CLASSES = ("TrainConfig", "ActionSpaceConfig", "DistributedConfig", "PPOConfig", "CurriculumConfig",
+                  "SafetyRules", "ReachConfig", "ObstacleConfig", "SelfCollisionConfig", "SuccessConfig",
+                  "RobustConfig", "PlanningConfig", "IKConfig", "OMPLConfig", "SplineConfig", "TimingConfig")
+
+
+def _count_constructions(monkeypatch) -> collections.Counter:
+    """Counts each config class's own instances from here on."""
+    import armjax.config as cfgmod
+    from armjax import parallel
+    from armjax.envs.reach import config as reach
+    from armjax.planning import config as planning
+
+    counts: collections.Counter = collections.Counter()
+    modules = (cfgmod, parallel, reach, planning, safety, __import__("armjax.ppo", fromlist=["PPOConfig"]),
+               __import__("armjax.curriculum", fromlist=["CurriculumConfig"]))
+    classes = {getattr(m, n) for m in modules for n in CONFIG_CLASSES if hasattr(m, n)}
+    for cls in classes:
+        def init(self, *args, _init=cls.__init__, _cls=cls, **kwargs):
+            counts[_cls.__name__] += type(self) is _cls
+            _init(self, *args, **kwargs)
+        monkeypatch.setattr(cls, "__init__", init)
+    return counts
+
+
+def test_every_config_object_is_built_once_per_start(monkeypatch, tmp_path):
+    from armjax import runner
+
+    overrides = ["env=arm_reach_obstacles", "safety={min_clearance: 0.02}", f"runs_dir={tmp_path}"]
+    compose(overrides)  # Hydra's schema holds the defaults once per process: registered here
+    counts = _count_constructions(monkeypatch)
+    s = runner.prepare(compose(overrides))
+    build(s.cfg)
+    # the run's name is filled in once (dataclasses.replace), nothing else is built again
+    assert counts == {name: 1 for name in CONFIG_CLASSES} | {"TrainConfig": 2}
+
+
+def test_a_built_config_round_trips_through_its_file_form():
+    cfg = compose(["env=arm_track", "safety={on_jump: hold}", "ppo.hidden=[32]", "seed=4"])
+    assert from_dict(to_dict(cfg)) == cfg and type(cfg.env).__name__ == "ArmTrackConfig"
+    assert cfg.ppo.hidden == (32,) and cfg.safety.on_jump == "hold" and cfg.seed == 4
+
+
+def test_the_run_length_has_one_name():
+    with pytest.raises(ValueError, match=r"total_env_steps=1e5: the run's length is set as ppo.total_env_steps=1e5"):
+        compose(["total_env_steps=1e5"])
+    assert compose(["ppo.total_env_steps=1e5"]).ppo.total_env_steps == 1e5
+
+
+def test_no_module_reads_settings_by_key():
+    """Settings are attributes of the built config; only the modules that
+    read the plain form (Hydra's output, a run's config.yaml) use keys."""
+    root = Path(__file__).resolve().parents[1]
+    pattern = re.compile(r"\b(cfg|config|saved)(\[|\.get\()[\"']")
+    hits = [f"{p.relative_to(root)}:{i}" for p in (root / "armjax").rglob("*.py")
+            if p.relative_to(root).as_posix() not in ("armjax/config.py", "armjax/envs/migrate.py")
+            for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
+    assert hits == []

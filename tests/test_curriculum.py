@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from armjax import checkpoint, curriculum, scenes
+from armjax.config import from_dict
 from armjax.curriculum import CurriculumConfig, CurriculumState
 from armjax.envs.base import vector_step
 
@@ -54,7 +55,7 @@ def test_stage_table_fills_defaults_and_rejects_unknown(obstacle_env):
     with pytest.raises(ValueError, match="unknown task parameter"):
         curriculum.stage_table(CurriculumConfig(stages=({"obstacles": 2},)), obstacle_env.default_task())
     with pytest.raises(ValueError, match="unknown curriculum option"):
-        curriculum.make_config({"stages": [], "treshold": 0.5})
+        from_dict({"curriculum": {"stages": [], "treshold": 0.5}})
 
 
 def test_task_parameters_set_the_scene_and_survive_auto_reset(obstacle_env):
@@ -85,7 +86,7 @@ def test_curriculum_state_is_checkpointed(tmp_path):
 
     cfg = compose(["env=arm_reach_obstacles", "curriculum=obstacles", "ppo.num_envs=16", "ppo.rollout_length=4",
                    "ppo.num_minibatches=1", "ppo.num_epochs=1", "ppo.hidden=[8]"])
-    assert cfg["curriculum"]["stages"]
+    assert cfg.curriculum.stages
     env, space, trainer = build(cfg)
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     # stage 1 of curriculum/obstacles.yaml: one or two obstacles
@@ -148,11 +149,11 @@ def test_obstacle_preset_scales_with_the_backend():
 
     cpu = compose(["env=arm_reach_obstacles", "physics=mujoco"])
     mjx = compose(["env=arm_reach_obstacles", "physics=mjx"])
-    assert (cpu["ppo"]["num_envs"], float(cpu["total_env_steps"])) == (1024, 30e6)
-    assert (mjx["ppo"]["num_envs"], float(mjx["total_env_steps"])) == (2048, 60e6)
+    assert (cpu.ppo.num_envs, cpu.ppo.total_env_steps) == (1024, 30e6)
+    assert (mjx.ppo.num_envs, mjx.ppo.total_env_steps) == (2048, 60e6)
     auto = compose(["env=arm_reach_obstacles"])  # this CPU: chain, with the CPU figures
-    assert auto["ppo"]["num_envs"] == 1024
-    assert compose(["env=arm_reach_obstacles", "physics=mjx", "ppo.num_envs=64"])["ppo"]["num_envs"] == 64
+    assert auto.ppo.num_envs == 1024
+    assert compose(["env=arm_reach_obstacles", "physics=mjx", "ppo.num_envs=64"]).ppo.num_envs == 64
 
 
 # -------------------------------------------------------------- warm start

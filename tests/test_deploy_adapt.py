@@ -149,30 +149,31 @@ def test_finetune_config_randomises_around_the_estimate(tmp_path):
     directory, every fitted scale in estimate × [0.9, 1.1], the delay fixed at
     the estimate, the estimated sensor noise, no curriculum."""
     from armjax.artifacts import write_config
-    from armjax.config import compose
+    from armjax.config import compose, to_dict
 
     saved = compose(["env=arm_reach_obstacles", "seed=3", "ppo.learning_rate=5e-4", "env.obstacles.proximity_margin=0.07",
                      f"runs_dir={tmp_path}", "run_name=src"])
-    write_config(tmp_path / "src", saved)
+    write_config(tmp_path / "src", to_dict(saved))
     estimate = Mismatch(mass_scale=1.3, gain_scale=0.9, latency=2, qpos_noise=0.004)
     cfg = adapt.finetune_config(tmp_path / "src", estimate, steps=2e6, run_name="ft")
-    assert cfg["init_from"] == str(tmp_path / "src")
-    robust = cfg["env"]["robust"]
+    assert cfg.init_from == str(tmp_path / "src")
+    robust = to_dict(cfg)["env"]["robust"]
     assert robust["mass_scale"] == pytest.approx([1.17, 1.43])
     assert robust["gain_scale"] == pytest.approx([0.81, 0.99])
     assert robust["damping_scale"] == pytest.approx([0.9, 1.1])
     assert robust["armature_scale"] is None  # not fitted: the run's own
     assert robust["action_delay"] == [2, 2]
     assert robust["obs_noise"]["qpos"] == pytest.approx(0.004)
-    assert cfg["curriculum"]["stages"] == []
-    assert (cfg["total_env_steps"], cfg["seed"], cfg["run_name"], cfg["runs_dir"]) == (2e6, 3, "ft", str(tmp_path))
+    assert cfg.curriculum.stages == ()
+    assert (cfg.ppo.total_env_steps, cfg.seed, cfg.run_name, cfg.runs_dir) == (2e6, 3, "ft", str(tmp_path))
     # everything else of the task and the trainer is the run's
     changed = {f"env.robust.{k}" for k in ("mass_scale", "gain_scale", "damping_scale", "action_delay", "obs_noise.qpos")}
-    flat_saved, flat_cfg = adapt._flat(saved), adapt._flat(cfg)
+    changed.add("ppo.total_env_steps")  # the fine-tune's own length
+    flat_saved, flat_cfg = adapt._flat(to_dict(saved)), adapt._flat(to_dict(cfg))
     differ = {k for k in flat_saved if k.startswith(adapt.CARRIED) and flat_saved[k] != flat_cfg[k]}
     assert differ == changed
     wide = adapt.finetune_config(tmp_path / "src", estimate, steps=1e6, latency_spread=1, run_name="ft2")
-    assert wide["env"]["robust"]["action_delay"] == [1, 3]
+    assert wide.env.robust.action_delay == (1, 3)
 
 
 def test_arm_overrides_fix_the_dynamics():

@@ -56,7 +56,7 @@ def test_readme_holds_the_ci_test_command():
 
 
 # a command-line key in the pages: env.success_radius, ppo.hidden, ... (not run.env.config.x, a Python attribute)
-_KEY = re.compile(r"(?<![\w.${])((?:env|ppo|curriculum|physics|distributed|action_space)(?:\.[a-z_][a-z0-9_]*)+)(?![\w()])")
+_KEY = re.compile(r"(?<![\w.${])((?:env|ppo|curriculum|distributed|action_space|planning|safety)(?:\.[a-z_][a-z0-9_]*)+)(?![\w()])")
 _FILES = ("py", "md", "yaml", "json")  # curriculum.py, physics.md: file names
 
 

@@ -6,7 +6,7 @@ import yaml
 
 from armjax import envs
 from armjax.artifacts import read_config
-from armjax.config import resume_config
+from armjax.config import from_dict, resume_config, to_dict
 from armjax.envs.migrate import FLAT_KEYS, is_flat, nested
 
 # the env section of an arm_reach_obstacles run's config.yaml in the flat layout
@@ -56,10 +56,14 @@ def test_a_flat_env_config_is_the_same_task_grouped():
 
 
 def test_a_flat_run_directory_loads_and_resumes_grouped(tmp_path):
-    cfg = {"seed": 0, "total_env_steps": 1e5, "run_name": "old", "runs_dir": str(tmp_path), "env": FLAT_OBSTACLES}
+    # the older layout: flat env settings, the run's length at the top, a physics node
+    cfg = {"seed": 0, "total_env_steps": 1e5, "run_name": "old", "runs_dir": str(tmp_path), "env": FLAT_OBSTACLES,
+           "physics": {"backend": FLAT_OBSTACLES["physics"], "constraints": False}}
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    assert read_config(tmp_path / "old")["env"] == nested(FLAT_OBSTACLES)
+    loaded = read_config(tmp_path / "old")
+    assert to_dict(loaded)["env"] == to_dict(from_dict({"env": nested(FLAT_OBSTACLES)}))["env"]
+    assert loaded.ppo.total_env_steps == 1e5
     # resume reads the same layout: its keys are the grouped ones
     with pytest.raises(ValueError, match=r"env.obstacles.max_count \(run: 3, given: 2\)"):
         resume_config([f"resume={tmp_path / 'old'}", "env.obstacles.max_count=2"])

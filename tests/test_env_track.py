@@ -67,7 +67,7 @@ def test_the_tracking_part_reads_the_plan(track_env):
 def test_a_track_task_needs_a_bank(tmp_path):
     with pytest.raises(ValueError, match="env.track.bank is null"):
         envs.make("arm_track", physics="mujoco", track={"bank": None})
-    with pytest.raises(FileNotFoundError, match=r"env.track.bank='/nope.npz'.*python -m armjax.planning bank"):
+    with pytest.raises(FileNotFoundError, match=r"env.track.bank='/nope.npz'.*python -m armjax plan bank"):
         envs.make("arm_track", physics="mujoco", track={"bank": "/nope.npz"})
     np.savez(tmp_path / "x.npz", start=np.zeros((2, 6)))
     with pytest.raises(ValueError, match=r"lacks \['goal_qpos', 'length', 'path', 'target'\]"):

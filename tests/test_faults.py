@@ -25,8 +25,8 @@ SMALL = ["ppo.num_envs=64", "ppo.rollout_length=8", "ppo.num_minibatches=2", "pp
          "ppo.hidden=[32,32]", "chunk_iterations=2", "checkpoint_every=2", "eval_episodes=0",
          "progress=false"]
 ITERATIONS = 6
-STEPS = f"total_env_steps={64 * 8 * ITERATIONS}"
-EXTENDED = f"total_env_steps={64 * 8 * (ITERATIONS + 2)}"
+STEPS = f"ppo.total_env_steps={64 * 8 * ITERATIONS}"
+EXTENDED = f"ppo.total_env_steps={64 * 8 * (ITERATIONS + 2)}"
 FAULTS = pytest.mark.xdist_group("faults")  # one worker trains the base run once
 pytestmark = FAULTS
 
@@ -139,11 +139,11 @@ def test_non_finite_metrics_stay_out_of_tensorboard(tmp_path, capsys):
 # -------------------------------------------------------------------- resume
 def test_resume_applies_continuation_settings_and_rejects_others(copy, capsys):
     cfg = config.compose([f"resume={copy}", EXTENDED, "eval_episodes=5"])
-    assert cfg["total_env_steps"] == 64 * 8 * (ITERATIONS + 2) and cfg["eval_episodes"] == 5
+    assert cfg.ppo.total_env_steps == 64 * 8 * (ITERATIONS + 2) and cfg.eval_episodes == 5
     assert "total_env_steps" in capsys.readouterr().err
     with pytest.raises(ValueError, match=r"cannot change: ppo.hidden \(run: \[32, 32\], given: \[16,16\]\)"):
         config.compose([f"resume={copy}", "ppo.hidden=[16,16]"])
-    assert config.compose([f"resume={copy}", "ppo.hidden=[32,32]"])["ppo"]["hidden"] == [32, 32]
+    assert config.compose([f"resume={copy}", "ppo.hidden=[32,32]"]).ppo.hidden == (32, 32)
 
 
 def test_resuming_a_finished_run_says_so_and_changes_nothing(copy):
@@ -179,8 +179,8 @@ def test_metrics_are_cut_back_to_the_restored_iteration(copy):
     ("ppo.num_envs=-5", "ppo.num_envs=-5: must be >= 1"),
     ("ppo.learning_rate=abc", "ppo.learning_rate=abc: must be a number"),
     ("ppo.learning_rate=nan", "ppo.learning_rate=nan: must be finite"),
-    ("total_env_steps=abc", "total_env_steps=abc: must be a number"),
-    ("total_env_steps=-1", "total_env_steps=-1.0: must be > 0"),
+    ("ppo.total_env_steps=abc", "ppo.total_env_steps=abc: must be a number"),
+    ("ppo.total_env_steps=-1", "ppo.total_env_steps=-1.0: must be > 0"),
     ("seed=1.5", "seed=1.5: must be an integer"),
     ("eval_episodes=-3", "eval_episodes=-3: must be >= 0"),
     ("env.success.radius=0", "env.success.radius=0.0: must be > 0"),
@@ -248,7 +248,7 @@ def test_an_incompatible_init_from_fails_before_compiling_and_leaves_nothing(bas
 def test_evaluating_a_run_without_checkpoints_creates_nothing(tmp_path):
     run = tmp_path / "config-only"
     run.mkdir()
-    (run / "config.yaml").write_text(yaml.safe_dump(config.compose(SMALL)))
+    (run / "config.yaml").write_text(yaml.safe_dump(config.to_dict(config.compose(SMALL))))
     with pytest.raises(FileNotFoundError, match="holds no checkpoint yet"):
         artifacts.load_run(run)
     assert sorted(p.name for p in run.iterdir()) == ["config.yaml"]

@@ -19,7 +19,7 @@ LAYERS = (
     ("safety",),  # the checker's rules over a state and a command (JAX and NumPy twins)
     ("ppo",),  # the compiled trainer
     ("parallel", "checkpoint", "evaluate"),  # around the trainer: devices, state on disk, rollouts
-    ("config",),  # settings -> env, space, trainer
+    ("planning.config", "config"),  # settings: the stack's (pure Python), the run's -> env, space, trainer
     ("artifacts",),  # run directories: Run, load_run, metrics
     ("render",),  # what is done with a trained run
     ("scenes",),  # held-out scene sets, played with or without the safety filter
@@ -35,10 +35,12 @@ LAZY = {"onnx", "onnxruntime", "numba", "tqdm", "tensorboardX", "imageio", "armj
 
 
 def _layer(module: str) -> int:
-    top = module.split(".")[1] if "." in module else module
-    for i, names in enumerate(LAYERS):
-        if top in names:
-            return i
+    """The layer of a module's own entry (`planning.config`), else its package's (`planning`)."""
+    inner = module.split(".", 1)[1] if "." in module else module
+    for name in (".".join(inner.split(".")[:2]), inner.split(".")[0]):
+        for i, names in enumerate(LAYERS):
+            if name in names:
+                return i
     raise AssertionError(f"module {module} is in no layer of tests/test_layers.py: add it to LAYERS")
 
 

@@ -48,7 +48,7 @@ def _metrics(run_dir):
     return rows
 
 
-STEPS = f"total_env_steps={64 * 8 * 40}"
+STEPS = f"ppo.total_env_steps={64 * 8 * 40}"
 
 
 # the tests that share it run on one xdist worker (`--dist loadgroup`), else

@@ -34,9 +34,9 @@ def _generation() -> str:
 
 REFERENCE = ROOT / "tests" / "reference" / _generation()
 RUNS = {
-    "arm_reach": ["env=arm_reach", "total_env_steps=3e5", "seed=0"],
-    "arm_reach_obstacles": ["env=arm_reach_obstacles", "total_env_steps=3e5", "seed=0"],
-    "h_ppo": ["action_space=h_ppo", "total_env_steps=2e5"],
+    "arm_reach": ["env=arm_reach", "ppo.total_env_steps=3e5", "seed=0"],
+    "arm_reach_obstacles": ["env=arm_reach_obstacles", "ppo.total_env_steps=3e5", "seed=0"],
+    "h_ppo": ["action_space=h_ppo", "ppo.total_env_steps=2e5"],
 }
 TIMING = {"wall_s", "env_steps_per_s"}
 

@@ -49,7 +49,7 @@ def run_robot(run: Run, args: argparse.Namespace) -> int:
                                    mismatch=args.mismatch, robot=args.robot)
     r = rehearse.build(run, config, args.run_dir / "deploy")
     pace = "as fast as it runs" if args.fast else "paced to the wall clock"
-    print(f"{run.config['env']['name']} policy {args.run_dir} on the simulated arm "
+    print(f"{run.config.env.name} policy {args.run_dir} on the simulated arm "
           f"({adapt.describe(args.mismatch)}), {args.runtime}, shaping {args.shaping}, {pace}")
     try:
         doc = rehearse.rehearse(r, rehearse.held_out_scenes(r.scene_env, args.episodes), args.seconds, log=args.log)
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     table = [{"filter": k, "success_rate": r["success_rate"], "collision_rate": r["collision_rate"],
               "timeouts": r["failures"]["timeouts"],
               "min_clearance_p5_m": r.get("min_clearance_percentiles_m", {}).get("5")} for k, r in rows.items()]
-    print(f"{run.config['env']['name']} policy {args.run_dir}, {args.episodes} held-out scenes")
+    print(f"{run.config.env.name} policy {args.run_dir}, {args.episodes} held-out scenes")
     print(f"{'filter':20s} {'success':>8s} {'collision':>10s} {'timeouts':>9s} {'clearance p5 (m)':>17s}")
     for t in table:
         p5 = float("nan") if t["min_clearance_p5_m"] is None else t["min_clearance_p5_m"]

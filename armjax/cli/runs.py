@@ -12,5 +12,5 @@ def load(run_dir: Path) -> Run:
     """The run, with the compile cache it was trained with switched on first
     (the cache must be set before JAX's first compile): a `physics=chain`
     run's evaluation programs then compile once across commands."""
-    enable_compile_cache(read_config(run_dir).get("compile_cache"))
+    enable_compile_cache(read_config(run_dir).compile_cache)
     return load_run(run_dir)

@@ -2,11 +2,12 @@
 
 Examples:
     python train.py env=arm_reach
-    python train.py env=arm_reach physics=mjx ppo.num_envs=4096 seed=3 total_env_steps=2e7 run_name=foo
-    python train.py resume=runs/foo [total_env_steps=3e7]    # continue (or extend) a run
+    python train.py env=arm_reach physics=mjx ppo.num_envs=4096 seed=3 ppo.total_env_steps=2e7 run_name=foo
+    python train.py resume=runs/foo [ppo.total_env_steps=3e7]    # continue (or extend) a run
     python train.py env=arm_reach --cfg                      # print the config it would run, and stop
-Every setting and its default: armjax/config.py. Presets: armjax/configs
-(env, experiment, ppo, physics, curriculum; action_space from armjax.spaces).
+Every setting and its default: armjax/config.py (TrainConfig). Presets:
+armjax/configs (env, experiment, ppo, physics, curriculum; action_space
+from armjax.spaces).
 Exit codes: 0 done, 2 bad config or input, 3 diverged, 130 interrupted.
 """
 
@@ -28,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = config.compose([a for a in args if a != "--cfg"])
         if "--cfg" in args:
-            print(yaml.safe_dump(cfg, sort_keys=False), end="")
+            print(yaml.safe_dump(config.to_dict(cfg), sort_keys=False), end="")
             return 0
         summary = train(cfg)
     except Finished as e:

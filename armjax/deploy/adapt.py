@@ -37,7 +37,7 @@ from mujoco import rollout as mj_rollout
 
 from armjax import runner, scenes
 from armjax.artifacts import Run, load_run, read_config
-from armjax.config import compose
+from armjax.config import TrainConfig, compose, to_dict
 from armjax.deploy.observe import Scene, TaskModel, scenes_from_states
 from armjax.deploy.robot import Mismatch, SimRobot, Trace, apply_mismatch, servo_substeps, whole_ratio
 
@@ -110,7 +110,7 @@ def record(run: Run, mismatch: Mismatch, episodes: int = 32, seed: int = RECORD_
     """The run's deterministic policy on `SimRobot` with `mismatch`: one
     servo-rate `Trace` per scene of a scene set drawn from `seed`."""
     env = run.env
-    robot = SimRobot(env.model, mismatch, ctrl_dt=float(run.config["env"]["ctrl_dt"]), realtime=False, seed=seed)
+    robot = SimRobot(env.model, mismatch, ctrl_dt=run.config.env.ctrl_dt, realtime=False, seed=seed)
     act = jax.jit(lambda obs: run.trainer.act(run.params, run.obs_stats, obs[None])[0])
     policy = lambda obs: np.asarray(act(jnp.asarray(obs)), np.float64)  # noqa: E731
     task = TaskModel(env)
@@ -311,18 +311,19 @@ def _flat(cfg: dict, prefix: str = "") -> dict[str, Any]:
 
 # the sections of a run's config that define its task and trainer; the rest
 # (names, directories, logging) belong to the run, not to its policy
-CARRIED = ("env.", "ppo.", "action_space.options.", "physics.")
+CARRIED = ("env.", "ppo.", "action_space.options.")
 
 
-def run_overrides(saved: dict) -> list[str]:
+def run_overrides(saved: TrainConfig) -> list[str]:
     """Overrides under which `compose` rebuilds `saved`'s task and trainer:
     its presets, and every carried setting that differs from them. The
     curriculum is left out: the policy has passed it, and fine-tuning starts
     on the full task (a first stage would only cost steps)."""
-    presets = [f"env={saved['env']['name']}", f"action_space={saved['action_space']['name']}", "curriculum=none"]
-    base = _flat(compose(presets))
-    changed = [f"{k}={_hydra_value(v)}" for k, v in _flat(saved).items()
-               if k.startswith(CARRIED) and k not in ("env.name",) and base.get(k, object()) != v]
+    presets = [f"env={saved.env.name}", f"action_space={saved.action_space.name}", "curriculum=none"]
+    base = _flat(to_dict(compose(presets)))
+    changed = [f"{k}={_hydra_value(v)}" for k, v in _flat(to_dict(saved)).items()
+               if k.startswith(CARRIED) and k not in ("env.name", "ppo.total_env_steps")
+               and base.get(k, object()) != v]
     return presets + changed
 
 
@@ -351,21 +352,20 @@ def finetune_overrides(run_dir: Path, estimate: Mismatch, *, steps: float, fit: 
     saved = read_config(run_dir)
     name = run_name or f"{Path(run_dir).name}-adapt-{datetime.datetime.now():%Y%m%d-%H%M%S}"
     return run_overrides(saved) + randomised_around(estimate, fit, spread, latency_spread) + [
-        f"init_from={_hydra_value(str(run_dir))}", f"total_env_steps={float(steps)!r}", f"seed={saved['seed']}",
+        f"init_from={_hydra_value(str(run_dir))}", f"ppo.total_env_steps={float(steps)!r}", f"seed={saved.seed}",
         f"run_name={_hydra_value(name)}", f"runs_dir={_hydra_value(str(Path(run_dir).parent))}",
         # the 2x2 table (`evaluate`) is the fine-tune's evaluation
         "eval_episodes=0", *extra]
 
 
-def finetune_config(run_dir: Path, estimate: Mismatch, **options: Any) -> dict:
+def finetune_config(run_dir: Path, estimate: Mismatch, **options: Any) -> TrainConfig:
     """The composed config of `finetune_overrides(run_dir, estimate, **options)`."""
     return compose(finetune_overrides(run_dir, estimate, **options))
 
 
-def finetune(cfg: dict) -> Path:
+def finetune(cfg: TrainConfig) -> Path:
     """Trains the composed fine-tune config; its run directory."""
-    runner.train(cfg)
-    return Path(cfg["runs_dir"]) / cfg["run_name"]
+    return Path(runner.train(cfg)["run_dir"])
 
 
 # ---------------------------------------------------------------- evaluation
@@ -440,12 +440,12 @@ def adapt(run_dir: Path, mismatch: Mismatch, config: AdaptConfig = AdaptConfig()
     run_dir = Path(run_dir)
     run = load_run(run_dir)
     traces = record(run, mismatch, config.record_episodes)
-    estimate, residual = identify(traces, run.env.model, ctrl_dt=float(run.config["env"]["ctrl_dt"]),
+    estimate, residual = identify(traces, run.env.model, ctrl_dt=run.config.env.ctrl_dt,
                                   max_latency=config.max_latency, fit=config.fit)
     ticks = sum(len(t.stamp) for t in traces)
     print(f"recorded {len(traces)} episodes ({ticks:,} servo ticks) on {describe(mismatch)}")
     print(f"identified {describe(estimate)} (residual {residual:.2e})")
-    steps = config.steps or finetune_steps(run.config["total_env_steps"])
+    steps = config.steps or finetune_steps(run.config.ppo.total_env_steps)
     overrides = finetune_overrides(run_dir, estimate, steps=steps, fit=config.fit, spread=config.spread,
                                    latency_spread=config.latency_spread, run_name=config.run_name,
                                    extra=(f"ppo.anneal_lr={_hydra_value(config.anneal_lr)}", *config.extra))

@@ -454,7 +454,7 @@ def policy_meta(run: Run) -> dict:
     cfg = env.config
     return {
         "format_version": numpy_policy.FORMAT_VERSION,
-        "env": run.config["env"]["name"], "action_space": run.space.name,
+        "env": run.config.env.name, "action_space": run.space.name,
         "observation_size": int(env.observation_size), "action_size": int(env.action_size),
         "ctrl_dt": float(cfg.ctrl_dt),
         # rad of joint-target change per unit of action

@@ -68,9 +68,13 @@ def make_config(name: str, **overrides: Any) -> ReachConfig:
 
 def make(name: str, **overrides: Any) -> Env:
     """Builds a registered environment, e.g. `make("arm_reach", physics="mjx")`."""
-    config = make_config(name, **overrides)
-    return FAMILIES[config.family].env(config)
+    return from_config(make_config(name, **overrides))
+
+
+def from_config(config: ReachConfig) -> Env:
+    """The environment of a built task config, of its family's class."""
+    return family({"family": config.family}).env(config)
 
 
 __all__ = ["FAMILIES", "FLAT_KEYS", "ArmReach", "ArmTrack", "ArmTrackConfig", "Env", "Family", "PhysicsState",
-           "ReachConfig", "State", "family", "make", "make_config", "names", "nested", "nested_run", "preset"]
+           "ReachConfig", "State", "family", "from_config", "make", "make_config", "names", "nested", "nested_run", "preset"]

@@ -1,4 +1,8 @@
-"""Run configs whose env settings are one flat mapping, in the grouped layout.
+"""Run configs written in an older layout, in today's (`nested_run`).
+
+Two layouts changed: the run's length moved from the top level to
+`ppo.total_env_steps`, and the physics settings, once a `physics` node that
+`env` copied, are `env.physics` and `env.constraints` alone.
 
 A run directory's `config.yaml` may hold the env settings flat (every
 setting at `env.<key>`, e.g. `env.min_obstacles`, `env.track_bank`); the
@@ -76,6 +80,14 @@ def nested(env: dict) -> dict:
 
 
 def nested_run(cfg: dict) -> dict:
-    """A whole run config with its env settings grouped (`nested`)."""
+    """A whole run config in today's layout: its env settings grouped
+    (`nested`), the run's length at `ppo.total_env_steps` and the physics
+    settings only in `env` (where such a config holds them too)."""
+    cfg = dict(cfg)
     env = cfg.get("env")
-    return cfg if not isinstance(env, dict) or not is_flat(env) else {**cfg, "env": nested(env)}
+    if isinstance(env, dict) and is_flat(env):
+        cfg["env"] = nested(env)
+    cfg.pop("physics", None)
+    if "total_env_steps" in cfg:
+        cfg["ppo"] = {**cfg.get("ppo", {}), "total_env_steps": cfg.pop("total_env_steps")}
+    return cfg

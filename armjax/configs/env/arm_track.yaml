@@ -2,7 +2,7 @@
 # planner-guided stack (the track family: armjax/envs/track/). Scenes come
 # from a bank planned ahead (IK on the Cartesian target, OMPL, a B-spline
 # timed by TOPP-RA):
-#   python -m armjax.planning bank -o banks/arm_track.npz
+#   python -m armjax plan bank -o banks/arm_track.npz
 # The policy sees the plan's joint targets 1, 2, 4 and 8 steps ahead; its
 # action is added to the plan's own next increment (a zero action replays the
 # plan) and fades out once the plan has ended. It is paid for staying on the

@@ -2,7 +2,7 @@
 # stack on arm_reach_obstacles_workspace's scenes (random collision-free
 # start and goal anywhere in the joint range, 1-3 obstacles), settling at the
 # goal. Its bank:
-#   python -m armjax.planning bank --env arm_reach_obstacles_workspace -o banks/arm_track_workspace.npz
+#   python -m armjax plan bank -o banks/arm_track_workspace.npz env=arm_reach_obstacles_workspace
 # Trainer settings: experiment/arm_track_workspace.yaml.
 defaults: [arm_track]
 name: arm_track_workspace

@@ -6,11 +6,11 @@
 # same number of PPO iterations on either backend.
 defaults:
   - override /curriculum: obstacles
-total_env_steps: ${armjax.per_backend:${physics.backend},30e6,60e6}
 ppo:
+  total_env_steps: ${armjax.per_backend:${env.physics},30e6,60e6}
   hidden: [128, 128]
   anneal_lr: true
-  num_envs: ${armjax.per_backend:${physics.backend},1024,2048}
+  num_envs: ${armjax.per_backend:${env.physics},1024,2048}
   # MJX resets every env each step instead of a compacted batch: each
   # compacted size is another compile of the reset
-  max_reset_fraction: ${armjax.per_backend:${physics.backend},0.125,1.0}
+  max_reset_fraction: ${armjax.per_backend:${env.physics},0.125,1.0}

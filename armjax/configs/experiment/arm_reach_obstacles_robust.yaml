@@ -5,6 +5,6 @@
 defaults:
   - arm_reach_obstacles
   - _self_
-total_env_steps: 40e6
 ppo:
+  total_env_steps: 40e6
   learning_rate: 5.0e-4

@@ -9,10 +9,10 @@ defaults:
   - override /curriculum: workspace
 action_space:
   options: {state_std: true}
-total_env_steps: ${armjax.per_backend:${physics.backend},50e6,800e6}
 ppo:
+  total_env_steps: ${armjax.per_backend:${env.physics},50e6,800e6}
   hidden: [256, 256]
   anneal_lr: true
   learning_rate: 3e-4
-  num_envs: ${armjax.per_backend:${physics.backend},1024,16384}
-  max_reset_fraction: ${armjax.per_backend:${physics.backend},0.125,1.0}
+  num_envs: ${armjax.per_backend:${env.physics},1024,16384}
+  max_reset_fraction: ${armjax.per_backend:${env.physics},0.125,1.0}

@@ -4,4 +4,5 @@
 defaults:
   - arm_track
   - _self_
-total_env_steps: ${armjax.per_backend:${physics.backend},20e6,200e6}
+ppo:
+  total_env_steps: ${armjax.per_backend:${env.physics},20e6,200e6}

@@ -1,2 +1,3 @@
+# @package env
 # the arm's own smooth dynamics in pure JAX (serial hinge chains; armjax/physics/chain.py)
-backend: chain
+physics: chain

@@ -1,2 +1,3 @@
+# @package env
 # MuJoCo XLA, impl="jax", compiled with jit + vmap
-backend: mjx
+physics: mjx

@@ -1,2 +1,3 @@
+# @package env
 # MuJoCo C (mujoco.batch.Batch on all cores) stepped from inside the compiled loop
-backend: mujoco
+physics: mujoco

@@ -1,6 +1,6 @@
 """Banks of planned scenes, and what a tracking task reads of a plan.
 
-A bank is planned ahead (`python -m armjax.planning bank`: IK on the
+A bank is planned ahead (`python -m armjax plan bank`: IK on the
 Cartesian target, a joint-space plan, a B-spline timed by TOPP-RA). The
 functions below are pure functions of a bank and a scene index: the plan's
 reference at a control step, the features the policy sees of it, the
@@ -54,7 +54,7 @@ def load_bank(path: str | Path, nq: int, slots: int, has_obstacles: bool) -> Ban
     p = Path(path).expanduser()
     if not p.is_file():
         raise FileNotFoundError(f"env.track.bank={str(path)!r}: no such file; plan one with "
-                                f"`python -m armjax.planning bank -o {path}`")
+                                f"`python -m armjax plan bank -o {path}`")
     with np.load(p) as f:
         data = {k: f[k] for k in f.files}
     missing = {"start", "goal_qpos", "target", "path", "length"} - set(data)

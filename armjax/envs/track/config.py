@@ -23,7 +23,7 @@ class TrackConfig:
     """The plan (armjax/envs/track/): scenes come from a bank of planned
     trajectories instead of being drawn."""
 
-    # the bank (.npz) the scenes come from: python -m armjax.planning bank -o <file>
+    # the bank (.npz) the scenes come from: python -m armjax plan bank -o <file>
     bank: str | None = None
     # the policy observes the plan's joint targets these many control steps ahead
     lookahead: tuple[int, ...] = (1, 2, 4, 8)

@@ -72,7 +72,7 @@ class ArmTrack(ArmReach):
     def _plan(self, config: ArmTrackConfig) -> Tracking:
         if config.track.bank is None:
             raise ValueError("env.track.bank is null: a tracking task plays the scenes of a bank; plan one with "
-                             "`python -m armjax.planning bank -o <file>` and set env.track.bank=<file>")
+                             "`python -m armjax plan bank -o <file>` and set env.track.bank=<file>")
         bank = bank_lib.load_bank(config.track.bank, self.model.nq, self.obstacle_slots, self.has_obstacles)
         return Tracking(config.track, bank, self.step_size, self.reward_scales)
 
