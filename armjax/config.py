@@ -250,7 +250,8 @@ def compose(overrides: list[str] | None = None) -> TrainConfig:
 
     For notebooks and scripts: `train(compose(["env=arm_reach", "seed=1"]))`.
     """
-    overrides = list(overrides or [])
+    # robot=<name or path> is the arm's one setting, env.robot
+    overrides = [f"env.{o}" if o.startswith("robot=") else o for o in overrides or []]
     if any(o.startswith("resume=") and o != "resume=null" for o in overrides):
         return resume_config(overrides)
     check_overrides(overrides)

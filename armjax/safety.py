@@ -74,7 +74,7 @@ class SafetyRules:
 
     joint_margin: float = 0.01  # rad inside each end of a joint's range
     jump_limits: tuple[float, ...] | None = None  # rad per step; None: env.step_size
-    velocity_limits: tuple[float, ...] | None = None  # rad/s; None: LAG_STEPS x env.config.velocity_limits
+    velocity_limits: tuple[float, ...] | None = None  # rad/s; None: LAG_STEPS x env.velocity_limits
     acceleration_limits: tuple[float, ...] | None = None  # rad/s^2; None: LAG_STEPS x velocity limits / ctrl_dt
     # (low xyz, high xyz) m, world frame; None: a box around everything the arm reaches
     workspace: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
@@ -189,8 +189,8 @@ def resolve(env: Env, rules: SafetyRules = SafetyRules()) -> Limits:
     high = np.asarray(env.joint_high, np.float64) - rules.joint_margin
     if not (low < high).all():
         raise ValueError(f"joint_margin={rules.joint_margin}: leaves no range on some joint")
-    vel = _per_joint("velocity_limits", rules.velocity_limits or np.multiply(LAG_STEPS, config.velocity_limits), nu)
-    acc = rules.acceleration_limits or np.multiply(LAG_STEPS / config.ctrl_dt, config.velocity_limits)
+    vel = _per_joint("velocity_limits", rules.velocity_limits or np.multiply(LAG_STEPS, env.velocity_limits), nu)
+    acc = rules.acceleration_limits or np.multiply(LAG_STEPS / config.ctrl_dt, env.velocity_limits)
     fk = kinematics.NumpyChain.from_chain(env.chain)
     box = reach_box(env.chain) if rules.workspace is None else tuple(np.asarray(b, np.float64) for b in rules.workspace)
     return Limits(

@@ -739,6 +739,10 @@ def _add_servos(spec: mujoco.MjSpec, joints: list[_Joint], ranges: np.ndarray,
         act.forcerange = [-gains.force[i], gains.force[i]]
 
 
+# the name of the model's custom numeric holding the URDF's joint velocity limits (rad/s)
+VELOCITY_LIMITS = "velocity_limits"
+
+
 def convert_urdf(urdf_path: str | Path, config: ConvertConfig | None = None) -> str:
     """Convert a serial-chain URDF into learning-ready MJCF text.
 
@@ -773,5 +777,8 @@ def convert_urdf(urdf_path: str | Path, config: ConvertConfig | None = None) -> 
     _add_servos(spec, joints, ranges, _with_overrides(gains, cfg, base_arm, n))
     home_q = _clean(q_home)
     spec.add_key(name="home", qpos=home_q, ctrl=home_q)
+    if all(j.velocity for j in joints):
+        # MJCF has no joint speed limit: the tasks read the URDF's from here
+        spec.add_numeric(name=VELOCITY_LIMITS, data=[float(j.velocity) for j in joints])
     _compile(spec, path, "completed model does not compile")
     return _HEADER.format(source=path.name) + spec.to_xml()

@@ -176,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     env = envs.make("arm_reach", physics="mujoco")
     c = env.config
-    step_size = np.asarray(c.velocity_limits) * c.ctrl_dt
+    step_size = np.asarray(env.velocity_limits) * c.ctrl_dt
     lo, hi = np.asarray(env.joint_low), np.asarray(env.joint_high)
     rng = np.random.default_rng(args.seed)
     sequences = {"random": random_targets(rng, args.steps, step_size, lo, hi),
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     assert set(configs) == set(SHAPERS)
     rows, plays = [], {}
     for name, targets in sequences.items():
-        outs = {k: play(env, make_shaper(cfg, c.velocity_limits, SERVO_DT), targets) for k, cfg in configs.items()}
+        outs = {k: play(env, make_shaper(cfg, env.velocity_limits, SERVO_DT), targets) for k, cfg in configs.items()}
         rows += [row(name, k, o, outs["none"], SERVO_DT) for k, o in outs.items()]
         if name == "reach":
             plays = outs
@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     tag = args.tag or machine_tag()
     plot(plays, SERVO_DT, RESULTS_DIR / f"shaping-{tag}.png")
     write_results("shaping", rows, {**vars(args), "servo_dt": SERVO_DT, "ctrl_dt": c.ctrl_dt,
-                                    "velocity_limits": list(c.velocity_limits)}, tag=tag)
+                                    "velocity_limits": list(env.velocity_limits)}, tag=tag)
     return 0
 
 

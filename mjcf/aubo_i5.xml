@@ -57,6 +57,10 @@
     <general name="joint6" joint="joint6" ctrlrange="-3.05 3.05" ctrllimited="true" forcelimited="true" forcerange="-132 132" input="pos" biastype="affine" gainprm="560" biasprm="0 -560 -7.94"/>
   </actuator>
 
+  <custom>
+    <numeric name="velocity_limits" size="6" data="3.14 3.14 3.14 2.6 2.6 2.6"/>
+  </custom>
+
   <keyframe>
     <key name="home" qpos="0 0.1 1.6 -0.13 -1.5708 0" ctrl="0 0.1 1.6 -0.13 -1.5708 0"/>
   </keyframe>

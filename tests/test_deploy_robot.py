@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from armjax import robots
 from armjax.deploy import robot as rb
 from armjax.deploy import shaping
 from armjax.deploy.robot import JointState, LogReplayer, Mismatch, RobotFault, RobotInterface, SimRobot, Trace
@@ -17,6 +18,7 @@ from armjax.mjcf import load_model
 
 HOME = np.array([0.0, 0.1, 1.6, -0.13, -1.5708, 0.0])
 STEP = np.array([0.05, -0.04, 0.05, 0.06, -0.06, 0.06])  # one large policy step on every joint
+AUBO_LIMITS = robots.velocity_limits(load_model("scene_reach"))  # rad/s, from its URDF
 
 
 @pytest.fixture(scope="module")
@@ -359,7 +361,7 @@ def test_exponential_filter_and_no_shaping_behave_as_stated():
 
 
 def test_make_shaper_follows_the_config():
-    limits = ReachConfig().velocity_limits
+    limits = AUBO_LIMITS
     r = shaping.make_shaper(shaping.ShapingConfig(), limits, 0.002)
     assert isinstance(r, shaping.RuckigShaper) and r.follow and r.arrival == shaping.ShapingConfig().arrival
     np.testing.assert_allclose(r.max_velocity, np.asarray(limits) * shaping.ShapingConfig().velocity_margin)
@@ -386,7 +388,7 @@ def test_bad_shaping_configs_raise_one_clear_error(bad, match):
 
 def test_bad_shaper_arguments_raise_one_clear_error():
     with pytest.raises(ValueError, match="has 2 entries, the arm has 6"):
-        shaping.make_shaper(shaping.ShapingConfig(max_velocity=(1.0, 1.0)), ReachConfig().velocity_limits, 0.002)
+        shaping.make_shaper(shaping.ShapingConfig(max_velocity=(1.0, 1.0)), AUBO_LIMITS, 0.002)
     with pytest.raises(ValueError, match="max_jerk"):
         shaping.RuckigShaper(6, 0.002, 1.0, 1.0, [1.0, 2.0])
     with pytest.raises(ValueError, match="target must be 6 finite"):

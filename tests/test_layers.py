@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "armjax"
 # lowest first; a module may import from its own layer and the ones before it
 LAYERS = (
     ("schema", "normalize", "geometry", "scalars", "compile_cache"),  # pure helpers, the compile cache
-    ("physics", "kinematics", "clearance", "urdf", "mjcf", "self_collision"),  # the arm: integrators, kinematics, its own collisions
+    ("physics", "kinematics", "clearance", "urdf", "mjcf", "self_collision", "robots"),  # the arm: integrators, kinematics, its own collisions
     ("envs",),  # tasks: reset / step
     ("spaces", "curriculum", "adapters"),  # what sits on an env: actions, schedules, other RL stacks
     ("safety",),  # the checker's rules over a state and a command (JAX and NumPy twins)

@@ -132,7 +132,7 @@ def test_trajectory_keeps_the_limits_and_ends_at_rest(obstacle_env, scene):
     env, timing = obstacle_env, trajectory.TimingConfig()
     plan, traj = planners.plan_trajectory(env, scene, timing=timing)
     start, goal = _ends(scene)
-    velocity = np.asarray(env.config.velocity_limits) * timing.velocity_scale
+    velocity = np.asarray(env.velocity_limits) * timing.velocity_scale
     assert np.allclose(np.diff(traj.t), env.config.ctrl_dt)
     assert np.allclose(traj.q[0], start, atol=1e-9) and np.allclose(traj.q[-1], goal, atol=1e-9)
     assert np.abs(traj.qd[[0, -1]]).max() < 1e-9
@@ -141,7 +141,7 @@ def test_trajectory_keeps_the_limits_and_ends_at_rest(obstacle_env, scene):
     # the targets the env is given move within the limits between control steps too
     assert (np.abs(np.diff(traj.q, axis=0)) / traj.dt <= velocity * (1 + 1e-6)).all()
     actions = trajectory.to_actions(env, traj)
-    step = np.asarray(env.config.velocity_limits) * env.config.ctrl_dt
+    step = np.asarray(env.velocity_limits) * env.config.ctrl_dt
     assert np.abs(actions).max() <= timing.velocity_scale + 1e-6
     assert np.allclose(start + actions.sum(0) * step, goal, atol=1e-6)
     # near the time-optimal: the slowest joint's distance at full speed is a lower bound
@@ -200,7 +200,7 @@ def test_a_followed_plan_moves_the_targets_to_the_goal(obstacle_env, scene):
     plan = planners.plan_path(obstacle_env, scene)
     actions = follow(obstacle_env, scene, plan.path, speed=0.5)
     assert np.abs(actions).max() <= 0.5 + 1e-6
-    step = np.asarray(obstacle_env.config.velocity_limits) * obstacle_env.config.ctrl_dt
+    step = np.asarray(obstacle_env.velocity_limits) * obstacle_env.config.ctrl_dt
     assert np.allclose(start + actions.sum(0) * step, goal, atol=1e-5)
 
 

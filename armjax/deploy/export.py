@@ -458,7 +458,7 @@ def policy_meta(run: Run) -> dict:
         "observation_size": int(env.observation_size), "action_size": int(env.action_size),
         "ctrl_dt": float(cfg.ctrl_dt),
         # rad of joint-target change per unit of action
-        "action_scale": [float(v) * cfg.ctrl_dt for v in cfg.velocity_limits],
+        "action_scale": [float(v) * cfg.ctrl_dt for v in env.velocity_limits],
         "joint_range": np.asarray(env.model.jnt_range).tolist(),
         "command": "every ctrl_dt: q_target = clip(q_target + action * action_scale, joint_range)",
         "after_action": _after_action(run),

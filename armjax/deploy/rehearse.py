@@ -99,7 +99,7 @@ def build(run: Run, config: DeployConfig = DeployConfig(), directory: Path | Non
     robot = robot_type(env.model, config.mismatch, config.controller.servo_dt, env.config.ctrl_dt, seed=0)
     policy = exported_policy(run, config.runtime, directory or Path(run.directory or ".") / "deploy")
     checker = safety.SafetyChecker(env, config.rules)
-    shaper = make_shaper(config.shaping, env.config.velocity_limits, config.controller.servo_dt)
+    shaper = make_shaper(config.shaping, env.velocity_limits, config.controller.servo_dt)
     cycles: list[dict] = []
     controller = Controller(robot, task, policy, checker, shaper, config.controller,
                             retreat=_retreat_planner(scene_env, task.home), log=cycles.append)

@@ -272,7 +272,7 @@ class ShapingConfig:
 
 def make_shaper(config: ShapingConfig, velocity_limits: Sequence[float], servo_dt: float) -> Shaper:
     """The shaper `config` names for an arm whose env has `velocity_limits`
-    (`env.config.velocity_limits`, one per joint)."""
+    (`env.velocity_limits`, one per joint)."""
     nu = len(velocity_limits)
     if config.kind == "none":
         return NoShaping(nu)

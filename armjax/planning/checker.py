@@ -126,7 +126,7 @@ def densify(points: np.ndarray, spacing: float) -> np.ndarray:
 def follow(env: Env, state: State, path: np.ndarray, speed: float = 0.5) -> np.ndarray:
     """Actions (steps, nq) that move the joint targets along `path` (from the
     state's commanded configuration) at `speed` × the joints' velocity limits."""
-    step = np.asarray(env.config.velocity_limits, np.float64) * env.config.ctrl_dt * speed
+    step = np.asarray(env.velocity_limits, np.float64) * env.config.ctrl_dt * speed
     # progress in control steps: each segment takes as long as its slowest joint needs
     seg = np.max(np.abs(np.diff(path, axis=0)) / step, axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])

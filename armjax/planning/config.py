@@ -149,7 +149,7 @@ class SplineConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TimingConfig:
-    # fractions of env.config.velocity_limits and rad/s², every joint. Played
+    # fractions of env.velocity_limits and rad/s², every joint. Played
     # in 2 s held-out episodes (benchmarks/planners.py, 40 scenes, RRTConnect
     # paths): 0.5 and 4 rad/s² time out in 12 (70 % success); 1.0 and 8 (full
     # speed reached in 0.33-0.39 s) succeed in 95 % without a collision, the

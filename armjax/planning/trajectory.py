@@ -204,7 +204,7 @@ def timed(env: Env, smoothed: Smoothed, config: TimingConfig = TimingConfig()) -
     if not smoothed.pieces:
         q = smoothed.path[:1]
         return Trajectory(np.zeros(1), q, np.zeros_like(q), np.zeros_like(q), dt, 0.0)
-    velocity = np.asarray(env.config.velocity_limits, np.float64) * config.velocity_scale
+    velocity = np.asarray(env.velocity_limits, np.float64) * config.velocity_scale
     acceleration = np.full(len(velocity), config.acceleration)
     return time_optimal(smoothed.pieces, velocity, acceleration, dt, config.grid_step)
 
@@ -212,5 +212,5 @@ def timed(env: Env, smoothed: Smoothed, config: TimingConfig = TimingConfig()) -
 def to_actions(env: Env, trajectory: Trajectory) -> np.ndarray:
     """(T - 1, nq) actions in [-1, 1] that move the env's joint targets through the
     trajectory's positions, one sample per control step (the first is the start)."""
-    step = np.asarray(env.config.velocity_limits, np.float64) * env.config.ctrl_dt
+    step = np.asarray(env.velocity_limits, np.float64) * env.config.ctrl_dt
     return np.clip(np.diff(trajectory.q, axis=0) / step, -1.0, 1.0)

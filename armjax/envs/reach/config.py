@@ -75,9 +75,11 @@ class SelfCollisionConfig:
     """The arm's links against each other (armjax/envs/reach/self_collision.py)."""
 
     # count a collision of two links over the checked pairs of the
-    # allowed-collision matrix mjcf/<acm>.acm.json (armjax.self_collision)
+    # allowed-collision matrix (armjax.self_collision): the one of the model
+    # <acm> (mjcf/<acm>.acm.json), or null: the arm's (stored beside its
+    # file, else computed once and stored)
     enabled: bool = True
-    acm: str = "aubo_i5"
+    acm: str | None = None
     margin: float = 0.005  # m between links kept in sampled start and goal poses
     # observe each checked link pair's clearance (scaled by clearance_obs_scale),
     # so the policy sees itself coming close to itself
@@ -160,7 +162,10 @@ class ReachConfig:
 
     name: str = "arm_reach"  # the preset this config was made from
     family: str = "reach"  # the task family (armjax.envs.FAMILIES): its env class and config
-    scene: str = "scene_reach"
+    scene: str = "scene_reach"  # mjcf/<scene>.xml: the table, target and obstacle slots around the arm
+    # the arm: a shipped one (mjcf/<name>.urdf + .xml) or a path to a .urdf or
+    # .xml (armjax/robots.py); `python train.py robot=<name or path>` sets it
+    robot: str = "aubo_i5"
     physics: str = "auto"  # mujoco | mjx | chain | auto
     constraints: bool = False  # MuJoCo's joint-limit solver (targets are clipped anyway)
     ctrl_dt: float = 0.02
@@ -181,7 +186,8 @@ class ReachConfig:
     # candidates drawn per reset; the first valid one is used (≈77% of
     # "home" targets are valid, so 8 candidates fail about once in 10^5)
     sample_candidates: int = 8
-    velocity_limits: tuple[float, ...] = (3.14, 3.14, 3.14, 2.6, 2.6, 2.6)
+    # rad/s per joint; null: the arm's (its URDF's, recorded by the converter)
+    velocity_limits: tuple[float, ...] | None = None
     velocity_obs_scale: float = 5.0  # observation: tanh(qvel / scale)
     # m; > 0 adds tanh(end-effector→target / scale): the same vector at a
     # centimetre scale, where the workspace-scaled one is nearly zero

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 
-from armjax import geometry, kinematics, self_collision as arm_self
+from armjax import geometry, kinematics, robots, self_collision as arm_self
 from armjax.envs.reach import rewards
 from armjax.envs.reach.config import ReachConfig
 
@@ -33,12 +33,13 @@ def _no_terms(geo: dict) -> dict[str, jax.Array]:
 
 
 class SelfCollision:
-    """The checked link pairs of the ACM `env.self_collision.acm`."""
+    """The checked link pairs of the arm's ACM (or `env.self_collision.acm`'s)."""
 
     def __init__(self, config: ReachConfig, model: mujoco.MjModel, chain: kinematics.Chain):
         c = self.config = config.self_collision
         self.chain = chain
-        self.pairs = arm_self.acm_for(c.acm, model).pairs
+        acm = robots.acm(config.robot, model) if c.acm is None else arm_self.acm_for(c.acm, model)
+        self.pairs = acm.pairs
         self.scale, self.fade = config.clearance_obs_scale, config.proximity_fade
         self.terms_on = ("self_proximity",) if config.reward_scales.get("self_proximity") else ()
         self.guard = self._hold if c.guard is not None else let_through

@@ -14,12 +14,22 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from armjax import kinematics, physics as physics_lib
+from armjax import kinematics, physics as physics_lib, robots
 from armjax.envs.base import Env, PhysicsState
 from armjax.envs.reach import obstacles as obstacles_lib, self_collision
 from armjax.envs.reach.config import OBSTACLE_SLOTS, ReachConfig
 from armjax.envs.reach.scene import Scene
-from armjax.mjcf import load_model
+
+
+def _velocity_limits(c: ReachConfig, model: mujoco.MjModel) -> tuple[float, ...]:
+    """`env.velocity_limits`, else the ones the arm's model records; one per actuator."""
+    limits = c.velocity_limits or robots.velocity_limits(model)
+    if limits is None:
+        raise ValueError(f"env.velocity_limits=null, and the arm {c.robot!r} records none (a URDF's <limit "
+                         f"velocity=...> does): set env.velocity_limits=[...], rad/s, {model.nu} of them")
+    if len(limits) != model.nu:
+        raise ValueError(f"env.velocity_limits has {len(limits)} entries, the model {model.nu} actuators")
+    return tuple(float(v) for v in limits)
 
 
 class ArmWorld(Env):
@@ -29,18 +39,16 @@ class ArmWorld(Env):
 
     def __init__(self, config: ReachConfig, model: mujoco.MjModel | None = None):
         self.config = c = config
-        model = load_model(c.scene) if model is None else model
+        model = robots.scene_model(c.robot, c.scene) if model is None else model
         self.physics = physics_lib.make(c.physics, model, c.ctrl_dt, constraints=c.constraints)
         self.model = self.physics.model
-        if len(c.velocity_limits) != self.model.nu:
-            raise ValueError(f"env.velocity_limits has {len(c.velocity_limits)} entries, the model "
-                             f"{self.model.nu} actuators")
+        self.velocity_limits = _velocity_limits(c, self.model)
         self.chain = kinematics.chain_from_model(self.model)
         self.self_collision = self_collision.make(c, self.model, self.chain)
         self.obstacles = obstacles_lib.make(c, self.chain)
         self.scene = Scene(self.model, self.chain, c, self.self_collision)
         self.joint_low, self.joint_high = self.scene.lo, self.scene.hi
-        self.step_size = jnp.asarray(c.velocity_limits, jnp.float32) * c.ctrl_dt
+        self.step_size = jnp.asarray(self.velocity_limits, jnp.float32) * c.ctrl_dt
         self.workspace_radius = float(np.linalg.norm(np.asarray(self.chain.ee_pos(jnp.zeros(self.model.nq)))))
 
     @property
