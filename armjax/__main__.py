@@ -6,6 +6,7 @@
     python -m armjax deploy {export,safety} runs/<name> ...
     python -m armjax mjcf convert <urdf> -o <xml>
     python -m armjax acm [--model aubo_i5]           # the arm's allowed-collision matrix
+    python -m armjax robot [<name or path>]          # what armjax reads off an arm (robot=)
     python -m armjax plan bank -o banks/<file>.npz [key=value ...]    # plan arm_track's training scenes
     python -m armjax plan run runs/<tracking policy> [key=value ...]  # the planner-guided stack, held out
 """
@@ -13,7 +14,7 @@
 import importlib
 import sys
 
-COMMANDS = ("train", "evaluate", "scenes", "deploy", "mjcf", "acm", "plan")
+COMMANDS = ("train", "evaluate", "scenes", "deploy", "mjcf", "acm", "plan", "robot")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -116,3 +116,31 @@ def acm(robot: str, model: mujoco.MjModel, samples: int = 100_000) -> ACM:
     computed = compute_acm(model, samples=samples)
     save_acm(computed, path)
     return computed
+
+
+def report(robot: str, model: mujoco.MjModel, checked: ACM, velocity: tuple[float, ...]) -> str:
+    """What armjax reads off an arm, as text: joints, limits, masses, capsules,
+    the self-collision pairs it checks, its reach, and whether `chain` simulates it."""
+    from armjax.physics import prepare_model
+    from armjax.physics.chain import supports
+
+    chain = kinematics.chain_from_model(model)
+    joints = model.actuator_trnid[:, 0]
+    reach = max(float(np.linalg.norm(np.asarray(chain.ee_pos(q))))
+                for q in (np.zeros(model.nq), model.key_qpos[0] if model.nkey else model.qpos0))
+    lines = [f"arm {robot}: {len(joints)} joints, reach {reach:.2f} m from the base, "
+             f"{sum(model.body_mass[b] for b in set(chain.capsule_body)):.1f} kg of links"]
+    for i, j in enumerate(joints):
+        lo, hi = model.jnt_range[j]
+        body = model.jnt_bodyid[j]
+        lines.append(f"  {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j):<20s} [{lo:+.2f}, {hi:+.2f}] rad"
+                     f"  {velocity[i]:.2f} rad/s  {model.body_mass[body]:.2f} kg")
+    caps = [g for g in range(model.ngeom) if model.geom_group[g] == kinematics.COLLISION_GROUP
+            and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE]
+    radii = ", ".join(f"{model.geom_size[g][0] * 100:.1f}" for g in caps)
+    lines.append(f"  collision capsules: {len(caps)} (radii {radii} cm)")
+    lines.append(f"  self-collision: {len(checked.pairs)} of {len(checked.all_pairs)} link pairs checked")
+    reason = supports(prepare_model(model, constraints=False))
+    lines.append("  physics=chain: simulates it" if reason is None else f"  physics=chain: no ({reason}); auto "
+                 "uses mujoco on a CPU, mjx on a GPU")
+    return "\n".join(lines)
