@@ -46,6 +46,7 @@ nav:
   - Configuration: configuration.md
   - Action spaces: action-spaces.md
   - Physics backends: physics.md
+  - Your own arm: own-arm.md
   - Planning: planning.md
   - Deployment: deployment.md
   - Benchmarks:
