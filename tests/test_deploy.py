@@ -12,6 +12,7 @@ import pytest
 from armjax import deploy, scenes, spaces
 from armjax.artifacts import Run
 from armjax.cli import deploy as deploy_cli
+from armjax.config import TrainConfig
 from armjax.deploy import export, numpy_policy
 from armjax.normalize import RunningStats
 from armjax.ppo import PPOConfig, make_train
@@ -34,8 +35,7 @@ def _random_params(network, size: int, seed: int, head_gain: float) -> dict:
     return jax.tree_util.tree_unflatten(tree, [draw(p, x) for p, x in leaves])
 
 
-def _run(env, space_name="continuous", activation="tanh", hidden=(32, 16), seed=0, head_gain=1.0,
-         env_name="arm_reach_obstacles"):
+def _run(env, space_name="continuous", activation="tanh", hidden=(32, 16), seed=0, head_gain=1.0):
     """A Run of a random-parameter policy with a non-trivial normalizer (no training needed)."""
     space = spaces.make(space_name, env)
     trainer = make_train(env, space, PPOConfig(hidden=hidden, activation=activation))
@@ -44,7 +44,7 @@ def _run(env, space_name="continuous", activation="tanh", hidden=(32, 16), seed=
     n = env.observation_size
     stats = RunningStats(count=jnp.asarray(500.0), mean=jnp.asarray(rng.normal(size=n), jnp.float32),
                          m2=jnp.asarray(500.0 * rng.uniform(0.01, 4.0, size=n), jnp.float32))
-    return Run({"env": {"name": env_name}}, env, space, trainer, None, params, stats, None)
+    return Run(TrainConfig(env=env.config), env, space, trainer, None, params, stats, None)
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +152,7 @@ def test_metadata_carries_the_observation_layout(space_run, obstacle_env, tmp_pa
 
 
 def test_the_tracking_policy_exports_with_its_plan_features(track_env, tmp_path):
-    run = _run(track_env, "continuous", env_name="arm_track")
+    run = _run(track_env, "continuous")
     # the bank's first observations, and random ones for plan features away from the start's
     noise = np.random.default_rng(3).normal(size=(64, track_env.observation_size)).astype(np.float32)
     obs = np.concatenate([np.asarray(scenes.scene_set(track_env, 4).obs), noise])
@@ -180,7 +180,7 @@ def test_cli_export_writes_and_checks_each_format(space_run, monkeypatch, tmp_pa
 
 
 def test_exported_policy_plays_the_held_out_scenes_as_jax_does(reach_env):
-    run = _run(reach_env, "continuous", env_name="arm_reach")
+    run = _run(reach_env, "continuous")
     program = export.policy_program(run)
 
     class InMemory:  # an exported program without a file

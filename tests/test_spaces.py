@@ -280,7 +280,7 @@ def test_modes():
 # --------------------------------------------------------------- registry
 def test_registry_names_and_errors(arm):
     expected = {
-        "continuous", "continuous_tanh", "joint_steps", "cartesian_steps", "multi_discrete",
+        "continuous", "continuous_tanh", "joint_steps", "cartesian_steps", "cartesian_continuous", "multi_discrete",
         "flat_discrete", "different_encoders", "separate", "h_ppo", "autoregressive", "separate_heads",
     }
     assert set(spaces.SPACES) == expected
@@ -320,6 +320,7 @@ class ToyReach(Env):
     def __init__(self):
         self.chain = _Chain()
         self.step_size = jnp.full((6,), 0.05)
+        self.joint_low, self.joint_high = jnp.full((6,), -3.0), jnp.full((6,), 3.0)
 
     observation_size = 28
     action_size = 6
@@ -394,3 +395,23 @@ def test_every_space_trains(name):
 def test_trains_on_arm_reach(arm):
     # one space end to end on the real env: dict actions, DLS under jit, MuJoCo physics
     _smoke(arm, "separate_heads")
+
+
+def test_cartesian_continuous_moves_the_hand_with_the_joints_that_can_move(arm):
+    from armjax.spaces.cartesian import limited_cartesian_to_joint
+    from armjax.spaces.discrete import cartesian_to_joint
+
+    dx = jnp.asarray([[0.0, 0.02, -0.01]])
+    q = jnp.asarray(arm.scene.home)[None]
+    # poses with one joint's target at a limit that the plain solve pushes it past
+    stuck = [(j, p) for j in range(arm.action_size)
+             for p in (q.at[0, j].set(arm.joint_high[j]), q.at[0, j].set(arm.joint_low[j]))
+             if float(cartesian_to_joint(arm, p, dx, 0.05)[0, j]) * float(p[0, j] - q[0, j]) > 0]
+    assert stuck
+    for j, pose in stuck:
+        cmd = limited_cartesian_to_joint(arm, pose, dx, 0.05)[0]
+        assert cmd[j] == 0.0 and float(jnp.abs(cmd).max()) > 0.1  # the others make the motion
+        moved = np.asarray(arm.chain.ee_jacobian(pose[0])[:, : arm.action_size] @ (cmd * arm.step_size))
+        assert moved @ np.asarray(dx[0]) / (np.linalg.norm(moved) * np.linalg.norm(dx)) > 0.9
+    # away from the limits it is the plain solve
+    np.testing.assert_array_equal(limited_cartesian_to_joint(arm, q, dx, 0.05), cartesian_to_joint(arm, q, dx, 0.05))

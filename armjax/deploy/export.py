@@ -42,6 +42,7 @@ from armjax.artifacts import Run
 from armjax.deploy import numpy_policy
 from armjax.deploy.numpy_policy import INPUT, OUTPUT, NumpyPolicy, Op, OnnxPolicy, Program, load_policy
 from armjax.envs.base import PhysicsState, State
+from armjax.spaces import cartesian as spaces_cartesian
 
 CONTINUOUS_SPACES = ("continuous", "continuous_tanh")
 # one categorical whose action indexes a fixed table of joint commands
@@ -49,11 +50,13 @@ TABLE_SPACES = ("joint_steps", "flat_discrete")
 # K bins per joint, one arg-max each
 BIN_SPACES = ("multi_discrete", "different_encoders", "separate")
 HYBRID_SPACES = ("h_ppo", "autoregressive", "separate_heads")
-EXPORTABLE_SPACES = CONTINUOUS_SPACES + TABLE_SPACES + ("cartesian_steps",) + BIN_SPACES + HYBRID_SPACES
+# end-effector displacements turned into joint commands at the arm's pose
+CARTESIAN_SPACES = ("cartesian_steps", "cartesian_continuous")
+EXPORTABLE_SPACES = CONTINUOUS_SPACES + TABLE_SPACES + CARTESIAN_SPACES + BIN_SPACES + HYBRID_SPACES
 # the command is a row of a constant table: it is equal to JAX's or wrong
 EXACT_SPACES = TABLE_SPACES + BIN_SPACES
 # decoded at the arm's pose: damped least squares on the Jacobian
-POSE_SPACES = ("cartesian_steps",) + HYBRID_SPACES
+POSE_SPACES = CARTESIAN_SPACES + HYBRID_SPACES
 ONNX_ACTIVATIONS = ("tanh", "relu", "elu", "silu")
 OPSET = 17
 # the file format version written: the one opset 17 came with (onnx 1.12),
@@ -61,6 +64,10 @@ OPSET = 17
 # onnx package knows (a robot computer's runtime is often older)
 IR_VERSION = 8
 TOLERANCE = 1e-5  # max |exported - JAX| for spaces whose command is computed
+# ... but at a joint limit `cartesian_continuous` solves without the joints
+# there, where J Jᵀ is conditioned by the damping alone: float32 rounding
+# grows to 7.5e-5 on observations past the joint ranges (3.7e-7 within them)
+TOLERANCES = {"cartesian_continuous": 1e-4}
 
 
 # ------------------------------------------------------------ the op list
@@ -113,9 +120,9 @@ def policy_program(run: Run) -> Program:
 
 
 def _family(name: str) -> str:
-    for family in (CONTINUOUS_SPACES, TABLE_SPACES, BIN_SPACES, HYBRID_SPACES, ("cartesian_steps",)):
+    for family in (CONTINUOUS_SPACES, TABLE_SPACES, BIN_SPACES, HYBRID_SPACES, CARTESIAN_SPACES):
         if name in family:
-            return family[0]
+            return name if family is CARTESIAN_SPACES else family[0]
     raise ValueError(f"action_space={name!r}; exportable: {', '.join(EXPORTABLE_SPACES)}")
 
 
@@ -165,6 +172,20 @@ def _cartesian_head(b: _Builder, run: Run, p: dict, features: str, obs: str) -> 
     index = b("argmax", b("gemm", features, *_dense(p["Dense_0"])), axis=-1)
     dx = b("gather", np.asarray(run.space.table), index, axis=0)  # (N, 3) metres
     return _dls(b, run.env, _joint_angles(b, run.env), dx, run.space.damping)
+
+
+def _cartesian_continuous_head(b: _Builder, run: Run, p: dict, features: str, obs: str) -> str:
+    """`spaces.cartesian.limited_cartesian_to_joint` of the clipped mean displacement."""
+    space, env = run.space, run.env
+    dx = b("mul", b("clip", b("gemm", features, *_dense(p["Dense_0"])), lo=-1.0, hi=1.0), np.float32(space.step))
+    q = _joint_angles(b, env)
+    cmd = _dls(b, env, q, dx, space.damping)
+    eps = np.float32(spaces_cartesian.AT_LIMIT)
+    high = b("mul", b("step", b("sub", q, np.asarray(env.joint_high, np.float32) - eps)),
+             b("sub", np.float32(1.0), b("step", b("sub", np.float32(0.0), cmd))))  # at the top, pushed up
+    low = b("mul", b("step", b("sub", np.asarray(env.joint_low, np.float32) + eps, q)),
+            b("sub", np.float32(1.0), b("step", cmd)))  # at the bottom, pushed down
+    return _dls(b, env, q, dx, space.damping, free=b("sub", np.float32(1.0), b("max", high, low)))
 
 
 def _bins(b: _Builder, run: Run, logits: str) -> str:
@@ -253,6 +274,7 @@ def _hybrid_args(b: _Builder, run: Run, p: dict, features: str) -> str:
 
 _HEADS: dict[str, Callable[..., str]] = {
     "continuous": _continuous_head, "joint_steps": _table_head, "cartesian_steps": _cartesian_head,
+    "cartesian_continuous": _cartesian_continuous_head,
     "multi_discrete": _bin_head, "h_ppo": _hybrid_head,
 }
 
@@ -343,10 +365,11 @@ def _cross(b: _Builder, a: str, v: str, lead: list[int], n: int) -> str:
     return b("matmul", b("reshape", outer, shape=lead + [n * n]), _levi_civita(n))
 
 
-def _dls(b: _Builder, env: Any, q: str, dx: str, damping: float) -> str:
+def _dls(b: _Builder, env: Any, q: str, dx: str, damping: float, free: str | None = None) -> str:
     """`spaces.discrete.cartesian_to_joint` at joint angles q (N, nu) for
     displacements dx (N, 3): dq = Jᵀ(JJᵀ + λ²I)⁻¹dx in env units, the whole
-    vector scaled down if a joint would exceed its step."""
+    vector scaled down if a joint would exceed its step; `free` (N, nu): 1
+    for the joints the solve may move, 0 for the others."""
     m, bias, points, site = _chain_constants(env)
     n = env.action_size
     local = b("reshape", b("gemm", b("concat", b("cos", q), b("sin", q), axis=1), m, bias), shape=[n, 4, 4])
@@ -360,6 +383,8 @@ def _dls(b: _Builder, env: Any, q: str, dx: str, damping: float) -> str:
     lever = b("sub", ee, b("slice", axes_anchors, axis=3, start=1, stop=2))
     axis = b("slice", axes_anchors, axis=3, start=0, stop=1)
     jac_t = _cross(b, axis, lever, [n], 4)  # (N, J, 3): column j of the Jacobian, u_j × (ee − p_j)
+    if free is not None:
+        jac_t = b("mul", jac_t, b("reshape", free, shape=[n, 1]))
     jjt = b("add", b("matmul", b("transpose", jac_t, perm=[0, 2, 1]), jac_t), damping**2 * np.eye(3))
     inv, det = _adjugate(b, jjt)
     y = b("matmul", b("reshape", dx, shape=[1, 3]), inv)  # (N, 1, 3): (adj(A) dx)ᵀ
@@ -486,6 +511,10 @@ def _lower(op: Op, const: Callable[[Any, type], str]) -> list:
         return [node(_ONNX_BINARY[kind], list(ins), [out], **attrs)]
     if kind == "elu":
         return [node("Elu", list(ins), [out], alpha=1.0)]
+    if kind == "step":
+        ge = f"{out}_ge"
+        return [node("GreaterOrEqual", [ins[0], const(0.0, np.float32)], [ge]),
+                node("Cast", [ge], [out], to=1)]  # 1: FLOAT
     if kind == "clip":
         return [node("Clip", [ins[0], const(a["lo"], np.float32), const(a["hi"], np.float32)], [out])]
     if kind == "argmax":  # the first of equal maxima, as np.argmax and jnp.argmax
@@ -578,7 +607,8 @@ class Check(NamedTuple):
 
 def verify(run: Run, path: Path | str, observations: np.ndarray, singles: int = 16) -> Check:
     """`path` (.onnx or .npz) against the JAX policy on `observations` (N, obs_size):
-    table-row spaces must give equal commands, the others agree within TOLERANCE.
+    table-row spaces must give equal commands, the others agree within TOLERANCE
+    (TOLERANCES where a space has its own).
     The first `singles` observations also go through the one-at-a-time call."""
     policy = load_policy(path)
     obs = np.asarray(observations, np.float32)
@@ -589,8 +619,9 @@ def verify(run: Run, path: Path | str, observations: np.ndarray, singles: int = 
               float(np.max(np.abs(one - want[: len(one)]), initial=0.0)))
     exact = run.space.name in EXACT_SPACES
     finite = bool(np.isfinite(got).all() and np.isfinite(one).all())
-    ok = finite and (gap == 0.0 if exact else gap <= TOLERANCE)
-    return Check(Path(path), len(obs), gap if finite else float("nan"), exact, TOLERANCE, ok)
+    tolerance = TOLERANCES.get(run.space.name, TOLERANCE)
+    ok = finite and (gap == 0.0 if exact else gap <= tolerance)
+    return Check(Path(path), len(obs), gap if finite else float("nan"), exact, tolerance, ok)
 
 
 def onnx_gap(run: Run, path: Path | str, observations: np.ndarray) -> float:

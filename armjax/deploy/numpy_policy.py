@@ -175,6 +175,19 @@ def _transpose(x: np.ndarray, attrs: dict) -> np.ndarray:
     return x.transpose(attrs["perm"])
 
 
+def _step(ins: list, attrs: dict) -> tuple[np.ndarray, list[Step]]:
+    """1.0 where x >= 0, else 0.0 (a mask that multiplies)."""
+    x = ins[0]
+    mask, out = np.empty(x.shape, bool), np.empty(x.shape, np.float32)
+
+    def run() -> None:
+        np.greater_equal(x, np.float32(0), mask)
+        np.copyto(out, mask)
+
+    run()
+    return out, [run]
+
+
 # kind -> binder; the ONNX lowering (armjax.deploy.export) has one entry per kind
 OPS: dict[str, Callable] = {
     "tanh": _unary(np.tanh), "relu": lambda ins, a: _binary(np.maximum)([ins[0], np.float32(0)], a),
@@ -183,7 +196,7 @@ OPS: dict[str, Callable] = {
     "max": _binary(np.maximum), "gemm": _gemm, "matmul": _matmul, "clip": _clip, "argmax": _argmax,
     "gather": _gather, "select": _select, "concat": _concat, "reducemax": _reduce(np.maximum),
     "reducesum": _reduce(np.add), "reshape": _view(_reshape), "slice": _view(_slice),
-    "transpose": _view(_transpose),
+    "transpose": _view(_transpose), "step": _step,
 }
 
 

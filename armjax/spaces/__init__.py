@@ -7,6 +7,7 @@ continuous             Gaussian, clipped to [-1, 1]                    init_log_
 continuous_tanh        Gaussian squashed by tanh (log-det corrected)   init_log_std, state_std
 joint_steps            categorical: joint ±step or hold (13)           step (fraction of max joint step)
 cartesian_steps        categorical: EE ±x/±y/±z or hold (7), DLS       step (m), damping
+cartesian_continuous   Gaussian EE displacement (3), DLS, limits       step (m), damping, init_log_std, state_std
 multi_discrete         K bins per joint, one trunk, nu heads           bins (odd, default 5)
 flat_discrete          one head over all K^nu combinations             bins (odd, default 3)
 different_encoders     K bins per joint, one MLP encoder per head      bins, hidden
@@ -23,6 +24,7 @@ import inspect
 from typing import Any, Callable, Sequence
 
 from armjax.spaces.base import ActionSpace
+from armjax.spaces.cartesian import CartesianContinuous
 from armjax.spaces.continuous import Continuous
 from armjax.spaces.discrete import CartesianSteps, JointSteps
 from armjax.spaces.hybrid import Hybrid
@@ -43,6 +45,11 @@ def _joint_steps(env: Any, step: float = 1.0) -> ActionSpace:
 
 def _cartesian_steps(env: Any, step: float = 0.015, damping: float = 0.05) -> ActionSpace:
     return CartesianSteps(step=step, damping=damping)
+
+
+def _cartesian_continuous(env: Any, step: float = 0.03, damping: float = 0.05, init_log_std: float = 0.0,
+                          state_std: bool = False) -> ActionSpace:
+    return CartesianContinuous(step=step, damping=damping, init_log_std=init_log_std, state_std=state_std)
 
 
 def _multi(name: str) -> Callable[..., ActionSpace]:
@@ -81,6 +88,7 @@ SPACES: dict[str, Callable[..., ActionSpace]] = {
     "continuous_tanh": _continuous_tanh,
     "joint_steps": _joint_steps,
     "cartesian_steps": _cartesian_steps,
+    "cartesian_continuous": _cartesian_continuous,
     "multi_discrete": _multi("multi_discrete"),
     "flat_discrete": _flat_discrete,
     "different_encoders": _multi("different_encoders"),
@@ -111,6 +119,7 @@ def make(name: str, env: Any, **opts: Any) -> ActionSpace:
 
 __all__ = [
     "ActionSpace",
+    "CartesianContinuous",
     "CartesianSteps",
     "Continuous",
     "FlatDiscrete",

@@ -17,15 +17,20 @@ from armjax.spaces import distributions as D
 from armjax.spaces.base import ActionSpace, Params
 
 
-def cartesian_to_joint(env: Any, qpos: jax.Array, dx: jax.Array, damping: float) -> jax.Array:
+def cartesian_to_joint(env: Any, qpos: jax.Array, dx: jax.Array, damping: float,
+                       free: jax.Array | None = None) -> jax.Array:
     """Joint commands (N, nu) in [−1, 1] that move the end effector by `dx` (N, 3) metres.
 
     dq = Jᵀ(JJᵀ + λ²I)⁻¹ dx (damped least squares, well-behaved near
     singularities), in env units (1 = the joint's largest step). If any joint
     would exceed its step, the whole vector is scaled down so the direction
     of the Cartesian motion is kept rather than distorted by clipping.
+    `free` (N, nu): the joints the solve may move (the others' columns of J
+    are zero); None: all.
     """
     jac = jax.vmap(env.chain.ee_jacobian)(qpos)[..., : env.action_size]  # (N, 3, nu)
+    if free is not None:
+        jac = jac * free[..., None, :]
     jjt = jac @ jnp.swapaxes(jac, -1, -2) + (damping**2) * jnp.eye(3, dtype=jac.dtype)
     y = jnp.linalg.solve(jjt, dx[..., None])
     dq = (jnp.swapaxes(jac, -1, -2) @ y)[..., 0]
