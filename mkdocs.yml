@@ -49,6 +49,7 @@ nav:
   - Your own arm: own-arm.md
   - Planning: planning.md
   - Deployment: deployment.md
+  - Cluster scale: cluster.md
   - Benchmarks:
       - Overview: benchmarks.md
       - Report: benchmarks/report.md

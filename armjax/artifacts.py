@@ -6,6 +6,10 @@
 rebuilds the same environment, action space and trainer and restores the
 newest checkpoint into them. The host loop (`armjax.runner`) writes these
 files; evaluation, rendering, scene sets and deployment read them.
+
+config.yaml, eval.json and summary.json are written whole or not at all
+(`armjax.rundir.write_atomic`); metrics.jsonl is appended to, and a line a
+kill or a power cut left half-written is cut off when the run resumes.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import numpy as np
 import yaml
 from flax import serialization
 
-from armjax import checkpoint, config
+from armjax import checkpoint, config, rundir
 from armjax.config import TrainConfig, build
 from armjax.envs.base import Env
 from armjax.normalize import RunningStats
@@ -55,12 +59,38 @@ def read_config(run_dir: Path) -> TrainConfig:
 def write_config(run_dir: Path, options: dict) -> None:
     """`options` (a config's plain form, `armjax.config.to_dict`) as the run's config.yaml."""
     Path(run_dir).mkdir(parents=True, exist_ok=True)
-    (Path(run_dir) / "config.yaml").write_text(yaml.safe_dump(options, sort_keys=False))
+    rundir.write_atomic(Path(run_dir) / "config.yaml", yaml.safe_dump(options, sort_keys=False))
+
+
+def write_json(path: Path, doc: Any) -> None:
+    """`doc` as an indented JSON file, written whole (eval.json, summary.json)."""
+    rundir.write_atomic(Path(path), json.dumps(doc, indent=2) + "\n")
+
+
+def parse_rows(text: str) -> tuple[list[dict], list[int]]:
+    """metrics.jsonl's rows, and the (1-based) numbers of the lines that are
+    not whole rows: the last one when a write was cut short, any a power cut
+    left as zeros. A last line without its newline is such a line."""
+    rows, bad = [], []
+    lines = text.split("\n")
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line) if number < len(lines) else None  # no newline after it: unfinished
+        except ValueError:
+            row = None
+        if isinstance(row, dict) and "iteration" in row:
+            rows.append(row)
+        else:
+            bad.append(number)
+    return rows, bad
 
 
 def read_metrics(run_dir: Path) -> dict[str, np.ndarray]:
-    """A run's metrics.jsonl as columns: {"env_steps": array, "success_rate": array, ...}."""
-    rows = [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    """A run's metrics.jsonl as columns: {"env_steps": array, "success_rate": array, ...}.
+    A line being written (a running run) or cut short is left out."""
+    rows, _ = parse_rows((Path(run_dir) / "metrics.jsonl").read_text())
     return {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
 
 
@@ -90,26 +120,33 @@ class MetricsLog:
     Opened for a resumed run at `resume_iteration`, both are cut back to it:
     rows past it were lost with the killed run and will be trained again, so
     a resumed run's logs equal an uninterrupted run's (TensorBoard's events
-    are written anew from the kept rows). Every write is flushed, so a killed
-    run loses no logged row.
+    are written anew from the kept rows). A line that is not a whole row (a
+    write cut short by a kill, a full disk or a power cut) is dropped then,
+    with one line saying so. Every write is flushed, so a killed run loses no
+    logged row; the cut-back file replaces the old one whole.
     """
 
     def __init__(self, directory: Path, resume_iteration: int | None = None):
         self.path = directory / "metrics.jsonl"
         kept = []
         if resume_iteration is not None and self.path.exists():
-            kept = [json.loads(line) for line in self.path.read_text().splitlines() if line.strip()]
+            kept, bad = parse_rows(self.path.read_text(errors="replace"))
             kept = [r for r in kept if r["iteration"] <= resume_iteration]
-        self.path.write_text("".join(json.dumps(r) + "\n" for r in kept))
+            if bad:
+                print(f"{self.path}: {_lines(bad)} not a whole row (a write cut short by a kill, a full disk "
+                      f"or a power cut): cut off; {len(kept)} rows kept, up to the checkpoint", file=sys.stderr)
+        rundir.write_atomic(self.path, "".join(json.dumps(r) + "\n" for r in kept))
         self._file = self.path.open("a")
         self._tb = None
         try:
             from tensorboardX import SummaryWriter
         except ImportError:  # pragma: no cover
             return
-        shutil.rmtree(directory / "tb", ignore_errors=True)
-        self._tb = SummaryWriter(str(directory / "tb"))
-        self._scalars(kept)
+        self._tb_dir = directory / "tb"
+        shutil.rmtree(self._tb_dir, ignore_errors=True)
+        with rundir.with_filename(self._tb_dir):
+            self._tb = SummaryWriter(str(self._tb_dir))
+            self._scalars(kept)
 
     def _scalars(self, rows: list[dict]) -> None:
         for row in rows:
@@ -120,16 +157,28 @@ class MetricsLog:
         self._tb.flush()
 
     def write(self, rows: list[dict]) -> None:
-        for row in rows:
-            self._file.write(json.dumps(row) + "\n")
-        self._file.flush()
+        with rundir.with_filename(self.path):
+            for row in rows:
+                self._file.write(json.dumps(row) + "\n")
+            self._file.flush()
         if self._tb is not None:
-            self._scalars(rows)
+            with rundir.with_filename(self._tb_dir):
+                self._scalars(rows)
 
     def close(self) -> None:
-        self._file.close()
-        if self._tb is not None:
-            self._tb.close()
+        try:
+            with rundir.with_filename(self.path):
+                self._file.close()
+        finally:
+            if self._tb is not None:
+                tb, self._tb = self._tb, None
+                with rundir.with_filename(self._tb_dir):
+                    tb.close()
+
+
+def _lines(numbers: list[int]) -> str:
+    shown = ", ".join(map(str, numbers[:3])) + (f" and {len(numbers) - 3} more" if len(numbers) > 3 else "")
+    return f"line {shown} is" if len(numbers) == 1 else f"lines {shown} are"
 
 
 def _fit(name: str, want: Any, have: np.ndarray, source: Path) -> np.ndarray:

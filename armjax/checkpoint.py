@@ -41,6 +41,8 @@ import hashlib
 import json
 import logging
 import os
+import re
+import shutil
 import sys
 import threading
 import time
@@ -53,6 +55,8 @@ import numpy as np
 import orbax.checkpoint as ocp
 from flax import serialization
 from jax.experimental import multihost_utils
+
+from armjax import rundir
 
 CHECKSUM_FILE = "armjax_checksum.json"
 _FORMAT = 1
@@ -74,7 +78,59 @@ def steps(directory: Path) -> list[int]:
     return sorted(int(p.name) for p in d.iterdir() if p.name.isdigit()) if d.is_dir() else []
 
 
+def newest_intact(directory: Path) -> int | None:
+    """The newest complete step whose checksum file is written (its write
+    was seen through to the end), else the newest complete one; a restore
+    verifies it and falls back past damage."""
+    done = steps(directory)
+    summed = [n for n in done if (Path(directory) / str(n) / CHECKSUM_FILE).is_file()]
+    return (summed or done or [None])[-1]
+
+
+_PARTIAL = re.compile(r"^(\d+)\.orbax-checkpoint-tmp")
+
+
+def remove_partial(directory: Path) -> list[int]:
+    """Removes the temporary directories of steps whose write did not
+    finish (they take space and are never read); the steps they were."""
+    d = Path(directory)
+    found = [(p, int(m.group(1))) for p in (d.iterdir() if d.is_dir() else []) if (m := _PARTIAL.match(p.name))]
+    for p, _ in found:
+        shutil.rmtree(p, ignore_errors=True)
+    return sorted({n for _, n in found})
+
+
+def describe_path(path: str, run_dir: Path) -> str:
+    """A failed write's file for a message: a checkpoint's files as
+    `checkpoint <step> (<dir>)`, others as they are."""
+    m = re.search(r"^(.*/checkpoints)/(\d+)(?:\.orbax-checkpoint-tmp[^/]*)?(?:/|$)", path)
+    if m:
+        return f"checkpoint {m.group(2)} ({m.group(1)}/{m.group(2)})"
+    return path
+
+
+class _DropWriteFailures(logging.Filter):
+    """Orbax logs a failed background write (with its traceback) before it
+    raises it; the raised error is reported in one line (`armjax.runner`),
+    so the log record of a write the storage refused is dropped, unless
+    ARMJAX_DEBUG=1."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if os.environ.get("ARMJAX_DEBUG") == "1":
+            return True
+        error = record.exc_info[1] if record.exc_info else None
+        if error is not None and rundir.disk_failure(error) is not None:
+            return False
+        return rundir.disk_failure(Exception(record.getMessage())) is None
+
+
+_DROP = _DropWriteFailures()
+
+
 def manager(directory: Path, max_to_keep: int = 3) -> ocp.CheckpointManager:
+    for name in ("absl", "orbax"):
+        if _DROP not in logging.getLogger(name).filters:
+            logging.getLogger(name).addFilter(_DROP)
     options = ocp.CheckpointManagerOptions(
         max_to_keep=max_to_keep, enable_async_checkpointing=True, create=True
     )

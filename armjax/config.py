@@ -33,7 +33,7 @@ import jax
 import yaml
 from hydra import compose as hydra_compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
-from hydra.errors import ConfigCompositionException, MissingConfigException
+from hydra.errors import ConfigCompositionException, MissingConfigException, OverrideParseException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ValidationError
 
@@ -263,6 +263,10 @@ def compose(overrides: list[str] | None = None) -> TrainConfig:
         raise ValueError(_missing_option(e)) from None
     except ConfigCompositionException as e:
         raise ValueError(_bad_value(e)) from None
+    except OverrideParseException as e:  # Hydra's grammar: a traceback and a link, as one line
+        why = str(e.message or "not valid").splitlines()[0]
+        raise ValueError(f"{e.override}: not a valid override ({why}); quote a value with brackets, "
+                         "braces or spaces whole, e.g. 'ppo.hidden=[64,64]'") from None
     options = OmegaConf.to_container(cfg, resolve=True)
     options.pop("hydra", None)
     return from_dict(options)

@@ -5,16 +5,20 @@ Everything here sits outside the compiled core. It calls the jitted
 metrics to JSONL and TensorBoard, a progress bar, Orbax checkpoints, and the
 final evaluation, into a run directory (`armjax.artifacts`). Nothing is
 written before the config is valid and the programs compiled; a new run
-that fails to start leaves no directory behind. Ctrl-C checkpoints and
-stops; a diverged run stops at its last good checkpoint.
+that fails to start leaves no directory behind. The run directory is
+locked first (`armjax.rundir`): one process writes it at a time. Ctrl-C,
+SIGTERM and SIGUSR1 checkpoint and stop; a diverged run stops at its last
+good checkpoint; a write the disk refuses (full, read-only, quota) stops with
+one line naming the file, the newest intact checkpoint and how to resume.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime
-import json
+import errno
 import math
+import os
 import shutil
 import signal
 import sys
@@ -26,8 +30,9 @@ from typing import Any, Callable
 
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
 
-from armjax import artifacts, checkpoint, parallel
+from armjax import artifacts, checkpoint, parallel, rundir
 from armjax.compile_cache import enable_compile_cache
 from armjax.config import TrainConfig, build, to_dict
 from armjax.envs.base import Env
@@ -47,7 +52,21 @@ class Diverged(RuntimeError):
 
 
 class Interrupted(Exception):
-    """Ctrl-C: the run was checkpointed and stopped; the message says how to continue."""
+    """A stop signal (Ctrl-C, SIGTERM, SIGUSR1): the run was checkpointed and
+    stopped; the message says how to continue. Exit with `exit_code`."""
+
+    def __init__(self, signum: int, message: str | None = None):
+        super().__init__(*(() if message is None else (message,)))
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum  # the shell's convention: 130 for SIGINT, 143 for SIGTERM
+
+
+class WriteFailed(Exception):
+    """The storage refused a write (full, read-only, over quota); the message
+    names the file, the newest intact checkpoint and the resume command."""
 
 
 class Finished(Exception):
@@ -64,6 +83,8 @@ class Training:
     primary: bool  # the process that writes files other than checkpoints
     t_start: float
     created: bool = False  # this start made the run directory (removed if the start fails)
+    lock: rundir.RunLock | None = None  # the primary's, held from `prepare` to the end
+    stop: "StopRequest | None" = None
     env: Env | None = None
     space: ActionSpace | None = None
     trainer: Trainer | None = None
@@ -87,8 +108,9 @@ def schedule(cfg: TrainConfig) -> tuple[int, int, int]:
 
 
 def prepare(cfg: TrainConfig) -> Training:
-    """The run's directory and schedule (nothing is written yet): a new
-    run's, or `resume=`'s (`compose` gives its saved config, continued)."""
+    """The run's directory, locked, and its schedule: a new run's, or
+    `resume=`'s (`compose` gives its saved config, continued). A new run's
+    directory and its lock are all it writes; a failed start removes them."""
     t_start = time.perf_counter()
     if not isinstance(cfg, TrainConfig):
         raise TypeError(f"train() takes a TrainConfig (armjax.config.compose([...])), not {type(cfg).__name__}")
@@ -109,6 +131,7 @@ def prepare(cfg: TrainConfig) -> Training:
         # an extended run may resume between chunks: whole chunks must end at the end
         s.chunk = max(k for k in range(1, s.chunk + 1) if (s.total_iters - at) % k == 0)
         s.ckpt_every = max(s.chunk, math.ceil(cfg.checkpoint_every / s.chunk) * s.chunk)
+        s.lock = rundir.RunLock(s.run_dir).acquire() if primary else None
         return s
     if jax.process_count() > 1 and not cfg.run_name:
         raise ValueError("run_name=null with several processes: name the run, so that every process "
@@ -116,12 +139,31 @@ def prepare(cfg: TrainConfig) -> Training:
     if cfg.init_from and not (Path(cfg.init_from) / "checkpoints").exists():
         raise FileNotFoundError(f"init_from={cfg.init_from}: no checkpoints there")
     name = cfg.run_name or f"{cfg.env.name}-{datetime.datetime.now():%Y%m%d-%H%M%S}"
-    run_dir = Path(cfg.runs_dir) / name
-    if (run_dir / "checkpoints").exists():
-        raise FileExistsError(f"{run_dir} already holds a run; use resume={run_dir} or another run_name")
-    s = Training(dataclasses.replace(cfg, run_name=name), run_dir, False, primary, t_start)
+    if not primary:  # the primary claims the directory; Orbax's saves are collective
+        s = Training(cfg, Path(cfg.runs_dir) / name, False, primary, t_start)
+        s.chunk, s.total_iters, s.ckpt_every = schedule(cfg)
+        return s
+    run_dir, created = rundir.claim(Path(cfg.runs_dir), name, fixed=cfg.run_name is not None)
+    s = Training(dataclasses.replace(cfg, run_name=run_dir.name if cfg.run_name is None else name), run_dir,
+                 False, primary, t_start, created=created)
     s.chunk, s.total_iters, s.ckpt_every = schedule(cfg)
+    try:
+        s.lock = rundir.RunLock(run_dir).acquire()
+        if (run_dir / "checkpoints").exists():
+            raise FileExistsError(f"{run_dir} already holds a run; use resume={run_dir} or another run_name")
+    except BaseException:
+        _abandon(s)
+        raise
     return s
+
+
+def _abandon(s: Training) -> None:
+    """A start that failed: a directory it made goes (while still locked), then the lock."""
+    if s.created:
+        shutil.rmtree(s.run_dir, ignore_errors=True)
+        s.created = False
+    if s.lock is not None:
+        s.lock.release()
 
 
 def compile_programs(s: Training) -> None:
@@ -185,7 +227,6 @@ def restore(s: Training, mngr: Any) -> int | None:
 def start(s: Training) -> tuple[Any, int | None]:
     """The run directory, its config and the restored state: (manager, resumed at)."""
     if s.primary:
-        s.created = not s.run_dir.exists()
         artifacts.write_config(s.run_dir, to_dict(s.cfg))
     mngr = checkpoint.manager(s.run_dir / "checkpoints")
     try:
@@ -270,12 +311,14 @@ def loop(s: Training, mngr: Any, progress: Progress) -> int:
     them waits for the device, and writing them no longer stalls it), stamped
     with the time the chunk was first seen done, checkpoints included. Rows reach the log before a
     checkpoint of their iterations does, and are checked for divergence
-    before it: a diverged state is never checkpointed.
+    before it: a diverged state is never checkpointed. A stop signal
+    (`s.stop`) ends the loop after the chunk in flight.
     """
     guard = Guard(s.trainer.config.steps_per_iteration)
     it = first = int(s.state.iteration)
     t_loop, queue = time.perf_counter(), []  # unlogged chunks: (metrics, first iteration, time seen done)
     s.times["checkpoint_s"] = 0.0
+    stop = s.stop or StopRequest()
 
     def flush(keep: int = 0) -> None:
         while len(queue) > keep:
@@ -288,52 +331,95 @@ def loop(s: Training, mngr: Any, progress: Progress) -> int:
             if problem is not None:
                 raise Diverged(_diverged_message(s, mngr, problem))
 
+    stopping = False
     try:
-        with StopRequest() as stop:
-            while it < s.total_iters and not stop.requested:
-                s.state, metrics = s.iterate(s.state)
-                # a host backend may have run the whole chunk inside the call
-                queue.append((metrics, it, time.perf_counter() if _ready(metrics) else None))
-                it += s.chunk
-                flush(keep=1)
-                if (it - first) % s.ckpt_every == 0 or it >= s.total_iters:
-                    flush()
-                    t = time.perf_counter()
-                    checkpoint.save(mngr, it, s.state, wait=False)
-                    s.times["checkpoint_s"] += time.perf_counter() - t
-        if stop.requested:
-            _interrupted(s, mngr, flush)
-    except KeyboardInterrupt:  # a second Ctrl-C: at once, from wherever it came
-        _interrupted(s, mngr, flush)
+        while it < s.total_iters and not (stopping := _stop_agreed(stop)):
+            s.state, metrics = s.iterate(s.state)
+            # a host backend may have run the whole chunk inside the call
+            queue.append((metrics, it, time.perf_counter() if _ready(metrics) else None))
+            it += s.chunk
+            flush(keep=1)
+            if (it - first) % s.ckpt_every == 0 or it >= s.total_iters:
+                flush()
+                t = time.perf_counter()
+                checkpoint.save(mngr, it, s.state, wait=False)
+                s.times["checkpoint_s"] += time.perf_counter() - t
+        if stopping:
+            _interrupted(s, mngr, flush, stop.signum or signal.SIGTERM)
+    except KeyboardInterrupt:  # a second signal: at once, from wherever it came
+        _interrupted(s, mngr, flush, stop.signum or signal.SIGINT)
     s.times["train_s"] = time.perf_counter() - t_loop - s.times["checkpoint_s"]
     return it
 
 
+def _stop_agreed(stop: "StopRequest") -> bool:
+    """Whether to stop before the next chunk. With several processes, once
+    any has a stop signal all stop at the same chunk: the next chunk's
+    collectives would wait forever for one that left."""
+    if jax.process_count() == 1:
+        return stop.requested
+    return bool(np.asarray(multihost_utils.process_allgather(np.int32(stop.requested))).any())
+
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1)
+
+
+def _signal_name(signum: int) -> str:
+    return "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+
+
+def _stopped(signum: int) -> str:
+    """"interrupted" (Ctrl-C, as the user knows) or "interrupted by SIGTERM"."""
+    return "interrupted" if signum == signal.SIGINT else f"interrupted by {_signal_name(signum)}"
+
+
 class StopRequest:
-    """Ctrl-C while training: the first one ends the run after the chunk in
-    flight, checkpointed; a second one raises KeyboardInterrupt at once."""
+    """The stop signals of a run: SIGINT (Ctrl-C), SIGTERM (what Slurm,
+    Kubernetes, systemd and `docker stop` send before they kill) and SIGUSR1
+    (what Slurm's `--signal` sends ahead of a time limit).
+
+    While `training` (the loop, and the final checkpoint's write) the first
+    signal ends the run after the chunk in flight, checkpointed, and a
+    second raises KeyboardInterrupt at once. Outside it (setup, the final
+    evaluation) there is no training to save: a signal raises `Interrupted`
+    at once. Handlers are installed only in the main thread, where Python
+    delivers signals.
+
+    SIGUSR2 is taken too where a launcher already handles it (submitit, the
+    Slurm launcher's, requeues its job on it): the run checkpoints first,
+    then the launcher's handler runs, so the requeued job resumes from here."""
 
     def __init__(self):
-        self.requested, self._previous = False, None
+        self.requested, self.signum, self.training = False, None, False
+        self._previous: dict[int, Any] = {}
 
     def __enter__(self) -> "StopRequest":
-        if threading.current_thread() is threading.main_thread():  # signals reach the main thread only
-            self._previous = signal.signal(signal.SIGINT, self._handle)
+        if threading.current_thread() is threading.main_thread():
+            handoff = signal.getsignal(signal.SIGUSR2)
+            chained = (signal.SIGUSR2,) if callable(handoff) else ()
+            self._previous = {n: signal.signal(n, self._handle) for n in _SIGNALS + chained}
         return self
 
     def _handle(self, signum: int, frame: Any) -> None:
+        if not self.training:
+            raise Interrupted(signum)
         if self.requested:
             raise KeyboardInterrupt
-        self.requested = True
-        print("\nstopping after this chunk (Ctrl-C again to stop at once)", file=sys.stderr)
+        self.requested, self.signum = True, signum
+        name = _signal_name(signum)
+        print(f"\n{'' if signum == signal.SIGINT else name + ': '}stopping after this chunk, with a checkpoint "
+              f"({name} again stops at once)", file=sys.stderr)
 
-    def __exit__(self, *exc: Any) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
+    def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> None:
+        previous, self._previous = self._previous, {}
+        for n, handler in previous.items():
+            signal.signal(n, handler)
+        if isinstance(exc, Interrupted) and exc.signum == signal.SIGUSR2 and callable(previous.get(exc.signum)):
+            previous[exc.signum](exc.signum, None)  # the launcher's own handling: submitit requeues, exits
 
 
-def _interrupted(s: Training, mngr: Any, flush: Callable[[], None]) -> None:
-    """Ctrl-C: every finished chunk logged, the state checkpointed, one line.
+def _interrupted(s: Training, mngr: Any, flush: Callable[[], None], signum: int) -> None:
+    """A stop signal: every finished chunk logged, the state checkpointed, one line.
 
     Rows past the checkpoint (when the interrupt came inside the call that
     held the state) are cut from the log again on resume."""
@@ -343,8 +429,8 @@ def _interrupted(s: Training, mngr: Any, flush: Callable[[], None]) -> None:
         if it not in mngr.all_steps():
             checkpoint.save(mngr, it, s.state, wait=True)
     checkpoint.wait(mngr)
-    raise Interrupted(f"interrupted: the last checkpoint is iteration {mngr.latest_step()} in {s.run_dir}; "
-                      f"continue with python train.py resume={s.run_dir}") from None
+    raise Interrupted(signum, f"{_stopped(signum)}: the last checkpoint is iteration {mngr.latest_step()} in "
+                              f"{s.run_dir}; continue with python train.py resume={s.run_dir}") from None
 
 
 def _diverged_message(s: Training, mngr: Any, problem: str) -> str:
@@ -363,7 +449,7 @@ def finish(s: Training) -> dict | None:
         result = evaluate(s.env, s.trainer, *policy, _eval_key(s.cfg), s.cfg.eval_episodes,
                           s.evaluate_program.result())
         if s.primary:
-            (s.run_dir / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+            artifacts.write_json(s.run_dir / "eval.json", result)
     s.times["eval_s"] = time.perf_counter() - t
     t = time.perf_counter()
     if s.cfg.video and s.primary:
@@ -377,35 +463,109 @@ def train(cfg: TrainConfig) -> dict:
     """Runs (or resumes) a training run; returns its summary.
 
     Raises `Finished` for a run already trained to its end, `Interrupted`
-    after Ctrl-C (checkpointed) and `Diverged` when training went non-finite.
+    after a stop signal (checkpointed), `Diverged` when training went
+    non-finite, `rundir.RunDirLocked` when another process holds the run
+    directory and `WriteFailed` when the storage refused a write.
     """
-    s = prepare(cfg)
+    s = None
+    with StopRequest() as stop:
+        try:
+            s = prepare(cfg)
+            s.stop = stop
+            return _train(s)
+        except Interrupted as e:
+            if not e.args:  # a signal outside training, raised where it came
+                raise Interrupted(e.signum, _stopped_outside_training(s, e.signum)) from None
+            raise
+        except Exception as e:
+            failure = rundir.disk_failure(e)
+            if failure is None:
+                raise
+            message = _write_failed(cfg, s, *failure)
+            if os.environ.get("ARMJAX_DEBUG") == "1":
+                raise WriteFailed(message) from e
+            raise WriteFailed(message) from None
+        finally:
+            if s is not None and s.lock is not None:
+                s.lock.release()
+
+
+def _train(s: Training) -> dict:
+    """`train` once the run directory is locked: compile, start, loop, close, finish."""
     try:
         compile_programs(s)
         mngr, resumed_at = start(s)
     except BaseException:
-        if s.created:  # a new run that never started leaves nothing behind
-            shutil.rmtree(s.run_dir, ignore_errors=True)
+        _abandon(s)  # a new run that never started leaves nothing behind
         if s.pool is not None:
             s.pool.shutdown(wait=False, cancel_futures=True)
         raise
+    s.created = False  # started: the directory stays, whatever follows
     s.times["setup_s"] = time.perf_counter() - s.t_start
     start_iter = int(s.state.iteration)
-    progress = Progress(s, artifacts.MetricsLog(s.run_dir, resumed_at) if s.primary else None, start_iter)
+    s.stop.training, progress = True, None
     try:
+        progress = Progress(s, artifacts.MetricsLog(s.run_dir, resumed_at) if s.primary else None, start_iter)
         it = loop(s, mngr, progress)
-    finally:
-        progress.close()
-        t = time.perf_counter()
-        checkpoint.wait(mngr)
-        mngr.close()
-        s.times["checkpoint_s"] = s.times.get("checkpoint_s", 0.0) + time.perf_counter() - t
-        s.pool.shutdown(wait=False, cancel_futures=True)
+    except BaseException:
+        _close(s, mngr, progress, quiet=True)
+        raise
+    _close(s, mngr, progress, quiet=False)
+    s.stop.training = False
+    if s.stop.requested:  # came during the last chunk: trained to the end, not evaluated
+        raise Interrupted(s.stop.signum)
     result = finish(s)
     summary = _summary(s, it, start_iter, resumed_at, progress.last, result)
     if s.primary:
-        (s.run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        artifacts.write_json(s.run_dir / "summary.json", summary)
     return summary
+
+
+def _close(s: Training, mngr: Any, progress: Progress | None, quiet: bool) -> None:
+    """The logs closed, the last checkpoint's write waited for, the compile
+    pool stopped, each whatever the others do. With an error already on its
+    way (`quiet`), what fails here is its consequence (a full disk fails
+    every write) and is dropped; else the first failure raises."""
+    t = time.perf_counter()
+    first = None
+    for step in (progress.close if progress else None, lambda: checkpoint.wait(mngr), mngr.close,
+                 lambda: s.pool.shutdown(wait=False, cancel_futures=True)):
+        try:
+            if step is not None:
+                step()
+        except Exception as e:  # noqa: BLE001 - kept, raised below
+            first = first or e
+    s.times["checkpoint_s"] = s.times.get("checkpoint_s", 0.0) + time.perf_counter() - t
+    if first is not None and not quiet:
+        raise first
+
+
+def _stopped_outside_training(s: Training | None, signum: int) -> str:
+    if s is not None and "train_s" in s.times:
+        return (f"{_stopped(signum)} after training, before its final evaluation: the last checkpoint is "
+                f"iteration {checkpoint.steps(s.run_dir / 'checkpoints')[-1]} in {s.run_dir}; evaluate it with "
+                f"python -m armjax evaluate {s.run_dir}")
+    if s is not None and (s.run_dir / "config.yaml").exists():
+        return (f"{_stopped(signum)} before training began: {s.run_dir} is as it was; continue with "
+                f"python train.py resume={s.run_dir}")
+    return f"{_stopped(signum)} before training began; nothing was written"
+
+
+def _write_failed(cfg: TrainConfig, s: Training | None, number: int, path: str | None) -> str:
+    """One line: the file, why, the newest intact checkpoint, the command that resumes."""
+    run_dir = s.run_dir if s is not None else Path(cfg.resume or Path(cfg.runs_dir) / (cfg.run_name or ""))
+    why = f"{os.strerror(number)} ({errno.errorcode[number]})"
+    removed = checkpoint.remove_partial(run_dir / "checkpoints") if s is not None and s.primary else []
+    what = checkpoint.describe_path(path, run_dir) if path else str(run_dir)
+    if removed:
+        what += f"; its partial files removed"
+    fix = rundir.REMEDY.get(number, "once that is fixed")
+    if not (run_dir / "config.yaml").exists():
+        return f"cannot write {what}: {why}; nothing was written; {fix}, run the same command again"
+    newest = checkpoint.newest_intact(run_dir / "checkpoints")
+    kept = (f"the newest intact checkpoint is iteration {newest} ({run_dir / 'checkpoints' / str(newest)})"
+            if newest is not None else "no checkpoint was complete yet (a resume starts at iteration 0)")
+    return f"cannot write {what}: {why}; {kept}; {fix}, continue with python train.py resume={run_dir}"
 
 
 def _summary(s: Training, it: int, start_iter: int, resumed_at: int | None, last: dict, result: dict | None) -> dict:

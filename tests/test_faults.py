@@ -2,23 +2,32 @@
 recovery that loses nothing, never in silence.
 
 Each test names the fault it injects. The training runs are small (64 envs,
-32-32 nets) and share one base run, copied before each fault."""
+32-32 nets) and share one base run, copied before each fault; the signal and
+lock faults share one pair of real training processes (`racing`)."""
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 import shutil
+import signal
+import socket
 import struct
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import jax
 import numpy as np
 import pytest
 import yaml
 
-from armjax import artifacts, checkpoint, config, runner
+from armjax import artifacts, checkpoint, config, rundir, runner
+from armjax.cli import train as train_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["ppo.num_envs=64", "ppo.rollout_length=8", "ppo.num_minibatches=2", "ppo.num_epochs=1",
@@ -271,3 +280,252 @@ def test_mjx_on_a_cpu_warns_once_and_warp_stays_quiet():
     assert out.returncode == 0, out.stderr
     assert out.stderr.count("physics=mjx on a CPU") == 1
     assert "warp" not in out.stderr.lower() and "warp" not in out.stdout.lower()
+
+
+# ------------------------------------------- cluster faults: signals, locks
+LONG = f"ppo.total_env_steps={64 * 8 * 5000}"  # far longer than any test waits: a signal ends it
+
+
+def _popen(runs: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, str(ROOT / "train.py"), *SMALL, f"runs_dir={runs}", *args],
+                            cwd=runs, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_rows(proc: subprocess.Popen, run_dir: Path, n: int = 1) -> None:
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        if (run_dir / "metrics.jsonl").exists() and len(_rows(run_dir)) >= n:
+            return
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(f"the run ended (or hung) before logging {n} rows: {proc.communicate()[1][-2000:]}")
+
+
+@pytest.fixture(scope="module")
+def racing(tmp_path_factory) -> SimpleNamespace:
+    """Two real `python train.py ... run_name=dup` processes on one run
+    directory: A trains; B, started once A has logged a row, must be turned
+    away; then A gets SIGTERM, as Slurm or Kubernetes send before a kill."""
+    runs = tmp_path_factory.mktemp("race")
+    run = runs / "dup"
+    a = _popen(runs, LONG, "run_name=dup")
+    try:
+        _wait_for_rows(a, run)
+        config_written = (run / "config.yaml").stat().st_mtime_ns
+        t = time.perf_counter()
+        b = _popen(runs, LONG, "run_name=dup")
+        _, b_err = b.communicate(timeout=300)
+        b_s = time.perf_counter() - t
+        holder = json.loads((run / rundir.LOCK_FILE).read_text())
+        seen = len(_rows(run))
+        a.send_signal(signal.SIGTERM)
+        _, a_err = a.communicate(timeout=300)
+    finally:
+        if a.poll() is None:
+            a.kill()
+    return SimpleNamespace(run=run, a_pid=a.pid, a_code=a.returncode, a_err=a_err, b_code=b.returncode,
+                           b_err=b_err, b_s=b_s, holder=holder, seen=seen,
+                           config_unchanged=config_written == (run / "config.yaml").stat().st_mtime_ns)
+
+
+@pytest.mark.slow
+def test_sigterm_finishes_the_chunk_checkpoints_and_exits_143(racing):
+    """SIGTERM mid-run: the chunk in flight is finished and checkpointed, so
+    no completed iteration is lost; one line, exit 128 + 15."""
+    assert racing.a_code == 143, racing.a_err[-2000:]
+    assert "Traceback" not in racing.a_err
+    assert "SIGTERM: stopping after this chunk, with a checkpoint" in racing.a_err
+    last = racing.a_err.strip().splitlines()[-1]
+    assert last.startswith("interrupted by SIGTERM: the last checkpoint is iteration") and "resume=" in last
+    rows = _rows(racing.run)
+    assert [r["iteration"] for r in rows] == list(range(1, len(rows) + 1)) and len(rows) >= racing.seen
+    assert checkpoint.steps(racing.run / "checkpoints")[-1] == rows[-1]["iteration"]  # nothing lost
+    assert (racing.run / rundir.LOCK_FILE).read_text() == ""  # released
+
+
+@pytest.mark.slow
+def test_a_second_process_on_a_run_directory_is_turned_away_writing_nothing(racing):
+    """Two processes on one run directory (an array job, colliding names):
+    the second gets one line naming the directory and the holder, exit 75,
+    before it compiles anything, and writes nothing."""
+    assert racing.b_code == 75, racing.b_err[-2000:]
+    err = racing.b_err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith(f"error: {racing.run} is in use by another training process (pid {racing.a_pid} on "
+                          f"host {socket.gethostname()}")
+    assert racing.holder["pid"] == racing.a_pid and racing.config_unchanged
+    print(f"turned away in {racing.b_s:.1f} s")
+
+
+def _hold_lock(run_dir: Path) -> subprocess.Popen:
+    """A real process holding `run_dir`'s lock (armjax.rundir alone: no JAX)."""
+    code = "import sys, time; from armjax.rundir import RunLock; RunLock(sys.argv[1]).acquire(); print(1, flush=True); time.sleep(600)"
+    proc = subprocess.Popen([sys.executable, "-c", code, str(run_dir)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "1"
+    return proc
+
+
+def test_a_lock_left_by_a_killed_process_is_taken_over_with_one_line(copy, capsys):
+    holder = _hold_lock(copy)
+    try:
+        with pytest.raises(rundir.RunDirLocked, match=f"in use by another training process \\(pid {holder.pid} "):
+            _train(f"resume={copy}", EXTENDED)  # turned away in prepare, before anything compiles
+        before = sorted((p.name, p.stat().st_mtime_ns) for p in copy.rglob("*") if p.name != rundir.LOCK_FILE)
+    finally:
+        holder.kill()  # SIGKILL: its record stays in the lock file
+        holder.wait()
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in copy.rglob("*") if p.name != rundir.LOCK_FILE) == before
+    capsys.readouterr()
+    lock = rundir.RunLock(copy).acquire()
+    lock.release()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"{copy}: taking over the lock left by pid {holder.pid} on host "
+                                               f"{socket.gethostname()}, since ")
+    assert err[0].endswith(", whose process is gone")
+
+
+def test_sigusr1_and_a_second_signal(monkeypatch):
+    """SIGUSR1 (Slurm's warning before a time limit) stops as SIGTERM does:
+    while training, after the chunk (a second signal at once); outside
+    training, at once. The exit code is 128 + the signal."""
+    with runner.StopRequest() as stop:
+        with pytest.raises(runner.Interrupted) as e:
+            os.kill(os.getpid(), signal.SIGUSR1)
+            time.sleep(1)
+        assert e.value.exit_code == 138
+        stop.training = True
+        os.kill(os.getpid(), signal.SIGUSR1)
+        time.sleep(0.1)
+        assert stop.requested and stop.signum == signal.SIGUSR1
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # handlers restored
+
+
+def test_sigusr2_checkpoints_before_the_launchers_handler_requeues():
+    """Under submitit (the Slurm launcher) SIGUSR2 means "requeue": the run
+    stops after its chunk, checkpointed, and then submitit's handler runs."""
+    calls = []
+    previous = signal.signal(signal.SIGUSR2, lambda signum, frame: calls.append(signum))  # as submitit's
+    try:
+        with pytest.raises(runner.Interrupted):
+            with runner.StopRequest() as stop:
+                stop.training = True
+                os.kill(os.getpid(), signal.SIGUSR2)
+                time.sleep(0.1)
+                assert stop.requested and calls == []  # not handed on before the checkpoint
+                raise runner.Interrupted(signal.SIGUSR2, "checkpointed")
+        assert calls == [signal.SIGUSR2]
+    finally:
+        signal.signal(signal.SIGUSR2, previous)
+
+
+def test_sigterm_before_training_leaves_no_run_directory(tmp_path, monkeypatch):
+    monkeypatch.setattr(runner, "compile_programs", lambda s: os.kill(os.getpid(), signal.SIGTERM))
+    with pytest.raises(runner.Interrupted, match="interrupted by SIGTERM before training began; nothing was written"):
+        _train(*SMALL, f"runs_dir={tmp_path}", "run_name=early")
+    assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------- torn writes, full disks
+def test_a_torn_last_line_in_a_run_moved_from_another_machine_mid_run(base_run, tmp_path, capfd):
+    """A run directory copied to another machine while it trained: its
+    config.yaml names the old runs_dir, its lock the old host's process, and
+    its metrics.jsonl ends in half a line (as a kill or a power cut mid-write
+    leaves it too). The resume there takes the lock over and cuts the line
+    off, one line each, and the log stays whole."""
+    moved = tmp_path / "elsewhere" / "base"
+    shutil.copytree(base_run, moved)  # config.yaml still says runs_dir=<the old place>
+    (moved / rundir.LOCK_FILE).write_text(json.dumps({"pid": 4711, "host": "old-node", "started": "yesterday"}))
+    with (moved / "metrics.jsonl").open("a") as f:
+        f.write('{"iteration": 7, "env_steps": 3584.0, "wall_s": 1.2, "policy_lo')
+    assert train_cli.main([f"resume={moved}", EXTENDED]) == 0
+    err = capfd.readouterr().err
+    assert f"{moved}: taking over the lock left by pid 4711 on host old-node, since yesterday" in err
+    assert f"{moved / 'metrics.jsonl'}: line 7 is not a whole row" in err and "Traceback" not in err
+    assert [r["iteration"] for r in _rows(moved)] == list(range(1, ITERATIONS + 3))
+    assert artifacts.read_metrics(moved)["iteration"].tolist() == list(range(1, ITERATIONS + 3))
+    assert not (tmp_path / "elsewhere" / "base-2").exists() and checkpoint.steps(moved / "checkpoints")[-1] == 8
+
+
+def test_results_are_written_atomically(tmp_path, monkeypatch):
+    """config.yaml, eval.json, summary.json: a write that fails half-way
+    leaves the old file whole, and no temporary file."""
+    path = tmp_path / "summary.json"
+    artifacts.write_json(path, {"a": 1})
+
+    def torn(fd, *a):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", torn)
+    with pytest.raises(OSError, match="No space left") as e:
+        artifacts.write_json(path, {"a": 2})
+    assert e.value.filename == str(path)
+    assert json.loads(path.read_text()) == {"a": 1} and [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+@pytest.mark.parametrize("number", [errno.EROFS, errno.EDQUOT])
+def test_a_refused_run_directory_is_one_line_and_nothing_written(tmp_path, monkeypatch, number):
+    def refuse(runs_dir, name, fixed):
+        raise OSError(number, os.strerror(number), str(Path(runs_dir) / name))
+
+    monkeypatch.setattr(rundir, "claim", refuse)
+    with pytest.raises(runner.WriteFailed) as e:
+        _train(*SMALL, f"runs_dir={tmp_path}", "run_name=ro")
+    assert str(e.value) == (f"cannot write {tmp_path / 'ro'}: {os.strerror(number)} ({errno.errorcode[number]}); "
+                            f"nothing was written; {rundir.REMEDY[number]}, run the same command again")
+
+
+def test_a_full_disk_while_logging_names_the_file_and_the_checkpoint(copy, monkeypatch):
+    def full(self, rows):
+        raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+
+    monkeypatch.setattr(artifacts.MetricsLog, "write", full)
+    with pytest.raises(runner.WriteFailed) as e:
+        _train(f"resume={copy}", EXTENDED)
+    assert str(e.value) == (f"cannot write {copy / 'metrics.jsonl'}: No space left on device (ENOSPC); the newest "
+                            f"intact checkpoint is iteration {ITERATIONS} ({copy / 'checkpoints' / str(ITERATIONS)}); "
+                            f"once space is freed, continue with python train.py resume={copy}")
+    assert e.value.__cause__ is None and e.value.__suppress_context__
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """A 3 MiB tmpfs: a real file system that fills up (root only)."""
+    mount = tmp_path / "tmpfs"
+    mount.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3M", "tmpfs", str(mount)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    yield mount
+    subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+@pytest.mark.slow
+def test_a_full_disk_during_a_checkpoint_is_one_line_and_resumes_once_freed(base_run, tmpfs, capfd, monkeypatch):
+    """The disk fills up (a real tmpfs) while a checkpoint is written: one
+    line naming it, the newest intact checkpoint and the resume command, no
+    Orbax traceback; the partial checkpoint is removed, and once space is
+    freed the resume trains to the end with nothing lost."""
+    run = tmpfs / "run"
+    shutil.copytree(base_run, run)
+    filler = tmpfs / "filler"
+    with filler.open("wb") as f:  # leave ~48 KiB: the logs fit, a checkpoint (~200 KiB) does not
+        free = os.statvfs(tmpfs).f_bavail * os.statvfs(tmpfs).f_frsize
+        f.write(b"\0" * max(0, free - 48 * 1024))
+    monkeypatch.setattr(threading, "excepthook", threading.excepthook)  # report() quiets these
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)
+    assert train_cli.main([f"resume={run}", f"ppo.total_env_steps={64 * 8 * (ITERATIONS + 4)}"]) == 74
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "ERROR:absl" not in err, err[-3000:]
+    line = err.strip().splitlines()[-1]
+    assert line.startswith(f"error: cannot write checkpoint {ITERATIONS + 2} ({run / 'checkpoints'}/{ITERATIONS + 2}); "
+                           f"its partial files removed: No space left on device (ENOSPC); the newest intact "
+                           f"checkpoint is iteration {ITERATIONS}"), line
+    assert line.endswith(f"once space is freed, continue with python train.py resume={run}")
+    assert checkpoint.steps(run / "checkpoints")[-1] == ITERATIONS
+    assert not list((run / "checkpoints").glob("*.orbax-checkpoint-tmp*"))
+    filler.unlink()
+    assert train_cli.main([f"resume={run}", f"ppo.total_env_steps={64 * 8 * (ITERATIONS + 4)}"]) == 0
+    assert [r["iteration"] for r in _rows(run)] == list(range(1, ITERATIONS + 5))

@@ -12,7 +12,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "armjax"
 # lowest first; a module may import from its own layer and the ones before it
 LAYERS = (
-    ("schema", "normalize", "geometry", "scalars", "compile_cache"),  # pure helpers, the compile cache
+    ("schema", "normalize", "geometry", "scalars", "compile_cache", "rundir"),  # pure helpers, the compile cache, run directories' locks and atomic writes
     ("physics", "kinematics", "clearance", "urdf", "mjcf", "self_collision", "robots"),  # the arm: integrators, kinematics, its own collisions
     ("envs",),  # tasks: reset / step
     ("spaces", "curriculum", "adapters"),  # what sits on an env: actions, schedules, other RL stacks
@@ -24,7 +24,7 @@ LAYERS = (
     ("render",),  # what is done with a trained run
     ("scenes",),  # held-out scene sets, played with or without the safety filter
     ("planning",),  # IK, planners and trajectories, and the planner-guided stack played on scenes
-    ("runner",),  # the host loop
+    ("runner", "sweep"),  # the host loop; sweeps of it through Hydra's sweeper and launcher
     ("deploy",),  # off the trainer: export, safety on the robot side, shaping, the real-time loop, adaptation
     ("cli", "__main__"),  # command lines
 )
