@@ -1,4 +1,4 @@
-"""URDF -> MJCF conversion for 6-axis arms.
+"""URDF -> MJCF conversion for serial arms (any number of revolute joints).
 
 MuJoCo's own URDF compiler does the kinematic translation (body frames are
 the URDF link frames, joint axes are kept). This module then completes the
@@ -130,6 +130,9 @@ class _Link:
     name: str
     com: np.ndarray
     radius: float | None  # from the URDF collision/visual primitives
+    # a <capsule> collision primitive given in the URDF: (centre, unit axis,
+    # half-length of the cylinder part) in the link frame; None: derived
+    capsule: tuple[np.ndarray, np.ndarray, float] | None = None
 
 
 @dataclass
@@ -204,7 +207,28 @@ def _parse_link(el: ET.Element) -> _Link:
         if radii:
             radius = max(radii)
             break
-    return _Link(el.get("name", ""), com, radius)
+    return _Link(el.get("name", ""), com, radius, _explicit_capsule(el))
+
+
+def _explicit_capsule(el: ET.Element) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The link's <collision> <capsule>, if it has one: where the segment to
+    the next joint does not follow the link (an offset elbow), the URDF says
+    where the link is."""
+    found = [(c, cap) for c in el.findall("collision") if (g := c.find("geometry")) is not None
+             and (cap := g.find("capsule")) is not None]
+    if not found:
+        return None
+    name = el.get("name", "")
+    if len(found) > 1:
+        raise URDFError(f"link {name!r} has {len(found)} <capsule> collisions; one capsule per link")
+    col, cap = found[0]
+    length = _opt_float(cap, "length")
+    if length is None or length < 0 or not _opt_float(cap, "radius"):
+        raise URDFError(f"link {name!r}: <capsule> needs radius > 0 and length >= 0")
+    origin = col.find("origin")
+    xyz = _floats(origin.get("xyz") if origin is not None else None, 3, 0.0, f"link {name} capsule xyz")
+    rpy = _floats(origin.get("rpy") if origin is not None else None, 3, 0.0, f"link {name} capsule rpy")
+    return xyz, _rot(rpy)[:, 2], 0.5 * length
 
 
 def _parse_joint(el: ET.Element) -> _Joint:
@@ -676,14 +700,19 @@ def _link_segments(chain: _Chain, ee_offset: Sequence[float] | None) -> list[np.
 
 def _add_capsules(spec: mujoco.MjSpec, chain: _Chain, to_next: list[np.ndarray],
                   radii: list[float] | None, path: Path) -> None:
-    """One collision capsule per moving link, along its segment to the next."""
+    """One collision capsule per moving link: the URDF's <capsule> collision,
+    else along the link's segment to the next."""
     for i, j in enumerate(chain.joints):
         body = spec.body(j.child)
         if body is None:
             raise URDFError(f"{path}: MuJoCo dropped link {j.child!r}")
         link = chain.links[j.child]
         r = radii[i] if radii else (link.radius or _DEFAULT_RADIUS)
-        pos, quat, size = _capsule(link, j, to_next[i][:3, 3], r)
+        if link.capsule is None:
+            pos, quat, size = _capsule(link, j, to_next[i][:3, 3], r)
+        else:
+            center, axis, half = link.capsule
+            pos, quat, size = _clean(center), _clean(_quat_z_to(axis)), [r, round(half, 9)]
         body.add_geom(name=f"{j.child}_capsule", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                       size=[size[0], size[1], 0.0], pos=pos, quat=quat,
                       group=CAPSULE_GROUP, contype=0, conaffinity=0, density=0,

@@ -92,7 +92,9 @@ def build(run: Run, config: DeployConfig = DeployConfig(), directory: Path | Non
     env = run.env
     tracking = getattr(env, "bank", None) is not None
     task_name = config.task or (HELD_OUT_TASK if tracking else None)  # a tracker plays the stack's scenes
-    scene_env = env if task_name is None else envs.make(task_name, physics=env.config.physics)
+    # the held-out scenes of another task are played on this policy's arm
+    scene_env = env if task_name is None else envs.make(task_name, physics=env.config.physics,
+                                                      robot=env.config.robot)
     planner = _stack_planner(scene_env) if tracking else None
     task = TaskModel(env, planner)
     robot_type = ProcessRobot if config.robot == "process" else functools.partial(SimRobot, realtime=False)

@@ -162,12 +162,13 @@ def run(run_dir: Path, task: ReachConfig | None = None, planning: PlanningConfig
     """The whole stack on `planning.episodes` held-out scenes of `task`
     (default: HELD_OUT_TASK's preset), planned over `planning.workers`
     processes: figures of the tracking policy and of the planning that fed it.
-    The scenes are simulated with the policy's own physics backend."""
+    The scenes are simulated with the policy's own arm and physics backend."""
     task = envs.make_config(HELD_OUT_TASK) if task is None else task
     policy_run = load_run(run_dir)
     if getattr(policy_run.env, "bank", None) is None:
         raise ValueError(f"{run_dir} is not a tracking policy (its env follows no bank of plans)")
-    plain = task_env(dataclasses.replace(task, physics=policy_run.env.config.physics))
+    own = policy_run.env.config
+    plain = task_env(dataclasses.replace(task, physics=own.physics, robot=own.robot))
     held = held_out(plain, planning.episodes, planning.hard)
     bank, stats = plan_bank(plain, held, planning.bank, workers=planning.workers)
 
