@@ -398,3 +398,15 @@ def test_ik_reaches_targets_on_the_7dof_arm_nearest_the_start(seven) -> None:
     for t in range(3):
         dist = np.linalg.norm(qs[t][valid[t]] - start[t], axis=-1)
         assert len(dist) >= 2 and np.all(np.diff(dist) >= 0) and dist[0] < 0.5, dist
+
+
+def test_a_multi_turn_arm_draws_its_poses_from_one_turn() -> None:
+    """The UR's joints turn +-2 pi: starts and targets of the whole-range
+    tasks come from one turn of each, centred on its range (the AUBO's and
+    the Panda's ranges are within one turn: theirs are the whole range)."""
+    env = envs.make("arm_reach_workspace", robot="ur5e", physics="mujoco")
+    assert float(np.max(env.joint_high)) > 6.0
+    keys = jax.random.split(jax.random.PRNGKey(0), 64)
+    state = _compiled(jax.vmap(env.reset), keys)(keys)
+    q = np.asarray(state.physics.qpos)
+    assert np.abs(q).max() <= np.pi + 1e-6 and np.abs(q).max() > 2.5

@@ -38,6 +38,11 @@ class Scene:
         jnt = model.actuator_trnid[:, 0]  # the actuated joints, in actuator order
         self.lo = jnp.asarray(model.jnt_range[jnt, 0], jnp.float32)
         self.hi = jnp.asarray(model.jnt_range[jnt, 1], jnp.float32)
+        # poses are drawn from one turn of each joint, centred on its range: a
+        # multi-turn joint (a UR's +-2 pi) reaches nothing new past one turn,
+        # and starts and goals turns apart would ask moves no episode allows
+        mid = (self.lo + self.hi) / 2
+        self.draw_lo, self.draw_hi = jnp.maximum(self.lo, mid - jnp.pi), jnp.minimum(self.hi, mid + jnp.pi)
         key_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
         self.home = jnp.asarray(model.key_qpos[key_id] if key_id >= 0 else model.qpos0, jnp.float32)
         # the first moving link sits on the table by construction
@@ -60,8 +65,9 @@ class Scene:
 
     # -------------------------------------------------------------- sampling
     def _widened(self, key: jax.Array, n: int, scale: Any) -> jax.Array:
-        """(n, nq) configurations of the whole joint range pulled toward home by `scale` < 1."""
-        q = jax.random.uniform(key, (n, self.nq), minval=self.lo, maxval=self.hi)
+        """(n, nq) configurations of the joint range (one turn of each joint)
+        pulled toward home by `scale` < 1."""
+        q = jax.random.uniform(key, (n, self.nq), minval=self.draw_lo, maxval=self.draw_hi)
         if isinstance(scale, float) and scale == 1.0:
             return q  # the config's constant: nothing to trace
         return jnp.clip(self.home + scale * (q - self.home), self.lo, self.hi)
