@@ -410,3 +410,27 @@ def test_a_multi_turn_arm_draws_its_poses_from_one_turn() -> None:
     state = _compiled(jax.vmap(env.reset), keys)(keys)
     q = np.asarray(state.physics.qpos)
     assert np.abs(q).max() <= np.pi + 1e-6 and np.abs(q).max() > 2.5
+
+
+def test_ompl_and_toppra_plan_the_7dof_arm_round_an_obstacle() -> None:
+    """A held-out obstacle scene whose straight joint-space line is blocked:
+    OMPL finds a clear 7-D path and TOPP-RA times it within the arm's limits."""
+    from armjax import scenes
+    from armjax.planning import Checker, planners, trajectory
+
+    env = envs.make("arm_reach_obstacles", robot=SEVEN, physics="mujoco")
+    held = scenes.scene_set(env, 8)
+    for i in range(8):
+        scene = jax.tree.map(lambda x, i=i: x[i], held)
+        checker = Checker(env, scene.info["obstacles"])
+        start = np.asarray(scene.physics.ctrl, np.float64)
+        goal = np.asarray(scene.info["goal_qpos"], np.float64)
+        if not checker.segment(start, goal):
+            break
+    assert not checker.segment(start, goal), "no scene of 8 needs a detour"
+    plan, traj = planners.plan_trajectory(env, scene, timing=trajectory.TimingConfig())
+    assert plan.found and plan.path.shape[1] == 7
+    assert checker.free(plan.path).all()
+    assert np.allclose(traj.q[0], start, atol=1e-9) and np.allclose(traj.q[-1], goal, atol=1e-9)
+    velocity = np.asarray(env.velocity_limits) * trajectory.TimingConfig().velocity_scale
+    assert (np.abs(traj.qd) <= velocity * (1 + 1e-6)).all()
