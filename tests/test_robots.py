@@ -434,3 +434,18 @@ def test_ompl_and_toppra_plan_the_7dof_arm_round_an_obstacle() -> None:
     assert np.allclose(traj.q[0], start, atol=1e-9) and np.allclose(traj.q[-1], goal, atol=1e-9)
     velocity = np.asarray(env.velocity_limits) * trajectory.TimingConfig().velocity_scale
     assert (np.abs(traj.qd) <= velocity * (1 + 1e-6)).all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ur5e", SEVEN])  # the AUBO's: tests/test_ppo.py
+def test_a_short_training_improves_return(name: str) -> None:
+    env = envs.make("arm_reach", robot=name, physics="chain", self_collision={"enabled": False, "guard": None})
+    cfg = PPOConfig(num_envs=256, rollout_length=16, num_epochs=4, num_minibatches=4, total_env_steps=10**9)
+    tr = make_train(env, spaces.make("continuous", env), cfg)
+    ts = jax.jit(tr.init)(jax.random.PRNGKey(0))
+    step = jax.jit(tr.iterate, static_argnums=1)
+    ts, first = step(ts, 8)
+    for _ in range(3):
+        ts, last = step(ts, 8)
+    # against the end of the first chunk: its first iterations see only early-ended episodes
+    assert float(last["episode_return"][-1]) > float(first["episode_return"][-1]) + 10
