@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -87,6 +88,7 @@ def main() -> None:
     p.add_argument("overrides", nargs="*", help="extra train.py overrides, after `--`")
     args = p.parse_args()
 
+    load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         runs_dir = (args.runs_dir or Path(tmp)).resolve()
         cache = args.compile_cache and args.compile_cache.resolve()
@@ -99,7 +101,8 @@ def main() -> None:
     goals = {**GOALS, "success": SUCCESS_GOALS.get(args.env, GOALS["success"]), "wall_s": goal_wall}
     med, met = seed_summary(rows, goals, "whole command")
     name = "obstacles" if args.env == "arm_reach_obstacles" else args.env
-    write_results(name, rows, vars(args), tag=args.tag, median=med, goals=goals, seeds_meeting=met)
+    write_results(name, rows, vars(args), tag=args.tag, median=med, goals=goals, seeds_meeting=met,
+                  load_average={"before": list(load_before), "after": list(os.getloadavg())})
 
 
 if __name__ == "__main__":

@@ -74,9 +74,10 @@ def machine_line(doc: dict) -> str:
     generation = ""
     if m.get("cpu_family"):
         generation = f" (family {m['cpu_family']} model {m['cpu_model_number']}, {m.get('vector_isa') or 'no AVX2'})"
+    note = f" {doc['note']}" if doc.get("note") else ""
     return (
         f"{m.get('cpu', '?')}{generation}, {m.get('cores', '?')} cores, JAX backend {m.get('jax_backend', '?')} "
-        f"({m.get('device', '?')}); {doc.get('date', '?')}{load_s}. Versions: {vers}."
+        f"({m.get('device', '?')}); {doc.get('date', '?')}{load_s}.{note} Versions: {vers}."
     )
 
 
