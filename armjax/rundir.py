@@ -7,13 +7,17 @@ time, files that are whole or absent, and write failures told in one line.
   gone. The file records the holder (pid, host, start), for the error a
   second process gets; a record still there when the lock is free was left by
   a process that died (SIGKILL, a lost node) and is taken over with one line.
+  On NFS, Linux turns `flock` into the server's byte-range locks, which every
+  client sees; a mount whose locks stay on this host (`nolock`,
+  `local_lock=flock|all`) gets a warning, and one without lock support
+  (ENOLCK) trains on unguarded, with a warning.
 * `write_atomic(path, text)`: a temporary file in the same directory, fsync,
   then `os.replace`, so a reader (or a resume after a kill) sees the old file
   or the new one, never half of one.
 * `disk_failure(exc)`: the (errno, path) of a full disk, a read-only file
-  system, a quota, an I/O error or a refused permission anywhere in an
-  exception's chain, including the text of TensorStore's errors (Orbax's
-  writes), which are not OSErrors.
+  system, a quota, an I/O error, a refused permission or a stale NFS handle
+  anywhere in an exception's chain, including the text of TensorStore's
+  errors (Orbax's writes), which are not OSErrors.
 
 Pure Python: nothing here imports the rest of the package.
 """
@@ -34,11 +38,18 @@ from typing import Iterator
 
 LOCK_FILE = ".lock"
 # what the disk, not the run, refuses: the errors a write failure names
-WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EACCES)
+# (ESTALE: an NFS file handle gone stale, the directory removed or replaced
+# by another client, or the export remounted)
+WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EACCES, errno.ESTALE)
 # what to do once each is fixed
 REMEDY = {errno.ENOSPC: "once space is freed", errno.EDQUOT: "once usage is below the quota",
           errno.EROFS: "once the file system is writable again", errno.EIO: "once the storage is back",
-          errno.EACCES: "once the directory is writable for this user"}
+          errno.EACCES: "once the directory is writable for this user",
+          errno.ESTALE: "once the NFS mount is fresh again (remount it; check no other host removed the run)"}
+MOUNTS = Path("/proc/self/mounts")
+# NFS mount options under which flock() locks are this host's alone: a
+# process on another client does not see them
+LOCAL_LOCK_OPTIONS = ("nolock", "local_lock=flock", "local_lock=all")
 
 
 class RunDirLocked(RuntimeError):
@@ -84,6 +95,10 @@ class RunLock:
                       file=sys.stderr)
             if _same_file(fd, self.path):
                 self._fd = fd
+                option = local_locks_only(self.run_dir)
+                if option is not None:
+                    print(f"warning: {self.run_dir} is on NFS mounted with {option}: its lock keeps out other "
+                          f"processes on this host only, not those of other hosts", file=sys.stderr)
                 self._take_over(_read_record(fd))
                 return self
             os.close(fd)  # locked a file that was removed meanwhile: try the one there now
@@ -129,6 +144,38 @@ def _same_file(fd: int, path: Path) -> bool:
     except FileNotFoundError:
         return False
     return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
+def _mount_of(path: Path, mounts: str) -> tuple[str, str, list[str]] | None:
+    """(mount point, file system type, options) of the mount holding `path`,
+    from the text of /proc/self/mounts (the last of equal mount points is
+    the one on top)."""
+    target, best = str(Path(path).resolve()), None
+    for line in mounts.splitlines():
+        fields = line.split()
+        if len(fields) < 4:
+            continue
+        point = fields[1].replace("\\040", " ")  # the file's escape for a space
+        inside = target == point or target.startswith(point.rstrip("/") + "/")
+        if inside and (best is None or len(point) >= len(best[0])):
+            best = (point, fields[2], fields[3].split(","))
+    return best
+
+
+def local_locks_only(path: Path, mounts: str | None = None) -> str | None:
+    """The mount option (`LOCAL_LOCK_OPTIONS`) that makes locks under `path`
+    local to this host: an NFS mount with it lets a process on another
+    client take the same run directory. None elsewhere (Linux maps flock()
+    on NFS to the server's byte-range locks, which every client sees)."""
+    if mounts is None:
+        try:
+            mounts = MOUNTS.read_text()
+        except OSError:
+            return None
+    found = _mount_of(path, mounts)
+    if found is None or not found[1].startswith("nfs"):
+        return None
+    return next((o for o in LOCAL_LOCK_OPTIONS if o in found[2]), None)
 
 
 def claim(runs_dir: Path, name: str, fixed: bool) -> tuple[Path, bool]:

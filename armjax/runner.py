@@ -119,7 +119,11 @@ def prepare(cfg: TrainConfig) -> Training:
     # first alone writes files other than checkpoints (Orbax coordinates those)
     primary = jax.process_index() == 0
     if cfg.resume:
-        s = Training(cfg, Path(cfg.resume), True, primary, t_start)
+        run_dir = Path(cfg.resume)
+        # a run moved or renamed since it was started (another machine, another
+        # folder): its config.yaml, written anew at the start, says where it is now
+        cfg = dataclasses.replace(cfg, runs_dir=str(run_dir.parent), run_name=run_dir.name)
+        s = Training(cfg, run_dir, True, primary, t_start)
         s.chunk, s.total_iters, s.ckpt_every = schedule(cfg)
         done = checkpoint.steps(s.run_dir / "checkpoints")
         at = done[-1] if done else 0
@@ -172,7 +176,7 @@ def compile_programs(s: Training) -> None:
     on a worker (on an accelerator the evaluation's compile may run on into
     training, whose host cores are idle). `init_from` is checked first."""
     cfg = s.cfg
-    enable_compile_cache(cfg.compile_cache)
+    _enable_cache(cfg.compile_cache)
     s.env, s.space, s.trainer = build(cfg)
     key = jax.random.PRNGKey(cfg.seed)
     traced_init = jax.jit(s.trainer.init).trace(key)
@@ -192,6 +196,18 @@ def compile_programs(s: Training) -> None:
     s.iterate = lowered.compile()
     s.times["compile_s"] = time.perf_counter() - t0
     s.state = init.result()
+
+
+def _enable_cache(path: str | None) -> None:
+    """The persistent compile cache, where its folder can be made. A run moved
+    from another machine names that machine's folder (config.yaml holds the
+    resolved path), which may not be writable here; a cache only saves time,
+    so one that cannot be used is a warning, not a failed start."""
+    try:
+        enable_compile_cache(path)
+    except OSError as e:
+        print(f"warning: compile_cache={path}: {e.strerror or e}; compiling without a cache "
+              "(compile_cache=<folder> chooses one)", file=sys.stderr)
 
 
 def lowerings(env: Env, trainer: Trainer, cfg: TrainConfig, shapes: Any, chunk: int) -> dict[str, Callable[[], Any]]:

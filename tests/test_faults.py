@@ -8,6 +8,7 @@ lock faults share one pair of real training processes (`racing`)."""
 from __future__ import annotations
 
 import errno
+import itertools
 import json
 import os
 import shutil
@@ -28,6 +29,7 @@ import yaml
 
 from armjax import artifacts, checkpoint, config, rundir, runner
 from armjax.cli import train as train_cli
+from armjax.envs import migrate
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["ppo.num_envs=64", "ppo.rollout_length=8", "ppo.num_minibatches=2", "ppo.num_epochs=1",
@@ -115,15 +117,25 @@ def test_every_checkpoint_damaged_is_one_clear_error(copy):
 
 
 # ----------------------------------------------------------------- divergence
-@pytest.mark.slow
-def test_a_diverging_run_stops_with_a_clear_error(tmp_path):
-    """Rewards of 1e38 overflow the value loss: the guard stops the run at
-    once, and no checkpoint of a non-finite state is written."""
-    with pytest.raises(runner.Diverged, match="diverged at iteration 1: non-finite .*value_loss"):
-        _train(*SMALL, STEPS, f"runs_dir={tmp_path}", "run_name=nan", "env.reward_scales.success=1e38",
-               "env.reward_scales.distance=-1e38")
-    assert checkpoint.steps(tmp_path / "nan" / "checkpoints") == []
-    assert len(_rows(tmp_path / "nan")) >= 1
+def test_a_diverging_run_stops_with_a_clear_error(copy, monkeypatch):
+    """A state that overflows (the resumed parameters scaled by 1e20: the
+    values and log-probabilities leave float32's range) makes the first
+    iteration's losses non-finite: the guard stops the run at once, names the
+    last good checkpoint, and no checkpoint of a non-finite state is written.
+    (The base run's training program: no compile of its own.)"""
+    restore = runner.restore
+
+    def blown_up(s, mngr):
+        at = restore(s, mngr)
+        s.state = s.state.replace(params=jax.tree.map(lambda x: x * 1e20, s.state.params))
+        return at
+
+    monkeypatch.setattr(runner, "restore", blown_up)
+    with pytest.raises(runner.Diverged, match=f"diverged at iteration {ITERATIONS + 1}: non-finite .*value_loss.*"
+                                              f"the last good checkpoint is .*iteration {ITERATIONS}\\)"):
+        _train(f"resume={copy}", EXTENDED)
+    assert checkpoint.steps(copy / "checkpoints") == [2, 4, ITERATIONS]
+    assert len(_rows(copy)) > ITERATIONS  # the diverged rows are logged
 
 
 def test_the_guard_catches_sustained_nan_actions_and_bad_numbers():
@@ -384,6 +396,33 @@ def test_a_lock_left_by_a_killed_process_is_taken_over_with_one_line(copy, capsy
     assert err[0].endswith(", whose process is gone")
 
 
+MOUNTS = """\
+/dev/vda1 / ext4 rw,relatime 0 0
+server:/export /shared nfs4 rw,vers=4.2,hard,proto=tcp,local_lock=none,addr=10.0.0.1 0 0
+server:/scratch /shared/scratch nfs rw,vers=3,nolock,proto=tcp,local_lock=all 0 0
+server:/home /home/me\\040too nfs rw,vers=3,proto=tcp,local_lock=flock 0 0
+"""
+
+
+def test_nfs_mounts_whose_locks_stay_on_the_host_are_named():
+    """On NFS, Linux maps flock() to the server's byte-range locks, which
+    every client sees; a mount with `nolock` or `local_lock=flock|all` keeps
+    them on the host, and a process on another client would not be stopped."""
+    assert rundir.local_locks_only(Path("/shared/runs/a"), MOUNTS) is None  # NFSv4, server-side locks
+    assert rundir.local_locks_only(Path("/shared/scratch/runs/a"), MOUNTS) == "nolock"  # the innermost mount
+    assert rundir.local_locks_only(Path("/home/me too/runs"), MOUNTS) == "local_lock=flock"
+    assert rundir.local_locks_only(Path("/srv/runs"), MOUNTS) is None  # a local disk
+
+
+def test_a_run_directory_on_such_a_mount_gets_one_warning(tmp_path, monkeypatch, capsys):
+    mounts = tmp_path / "mounts"
+    mounts.write_text(f"/dev/vda1 / ext4 rw 0 0\nserver:/x {tmp_path} nfs rw,vers=3,local_lock=all 0 0\n")
+    monkeypatch.setattr(rundir, "MOUNTS", mounts)
+    rundir.RunLock(tmp_path).acquire().release()
+    assert capsys.readouterr().err.strip() == (f"warning: {tmp_path} is on NFS mounted with local_lock=all: its lock "
+                                               "keeps out other processes on this host only, not those of other hosts")
+
+
 def test_sigusr1_and_a_second_signal(monkeypatch):
     """SIGUSR1 (Slurm's warning before a time limit) stops as SIGTERM does:
     while training, after the chunk (a second signal at once); outside
@@ -430,13 +469,19 @@ def test_sigterm_before_training_leaves_no_run_directory(tmp_path, monkeypatch):
 
 # ------------------------------------------------- torn writes, full disks
 def test_a_torn_last_line_in_a_run_moved_from_another_machine_mid_run(base_run, tmp_path, capfd):
-    """A run directory copied to another machine while it trained: its
-    config.yaml names the old runs_dir, its lock the old host's process, and
-    its metrics.jsonl ends in half a line (as a kill or a power cut mid-write
-    leaves it too). The resume there takes the lock over and cuts the line
-    off, one line each, and the log stays whole."""
-    moved = tmp_path / "elsewhere" / "base"
-    shutil.copytree(base_run, moved)  # config.yaml still says runs_dir=<the old place>
+    """A run directory copied to another machine while it trained, and
+    renamed there: its config.yaml names the old runs_dir, run_name and
+    compile cache (a folder that cannot be made here), its lock the old
+    host's process, and its metrics.jsonl ends in half a line (as a kill or a
+    power cut mid-write leaves it too). The resume there takes the lock over,
+    cuts the line off and compiles without the cache, one line each; the log
+    stays whole, and config.yaml and summary.json name the run's new place."""
+    moved = tmp_path / "elsewhere" / "renamed"
+    shutil.copytree(base_run, moved)
+    (tmp_path / "a-file").write_text("")
+    old_cache = tmp_path / "a-file" / "cache"  # under a file: no folder can be made there, even by root
+    cfg = yaml.safe_load((moved / "config.yaml").read_text())
+    (moved / "config.yaml").write_text(yaml.safe_dump({**cfg, "compile_cache": str(old_cache)}, sort_keys=False))
     (moved / rundir.LOCK_FILE).write_text(json.dumps({"pid": 4711, "host": "old-node", "started": "yesterday"}))
     with (moved / "metrics.jsonl").open("a") as f:
         f.write('{"iteration": 7, "env_steps": 3584.0, "wall_s": 1.2, "policy_lo')
@@ -444,9 +489,80 @@ def test_a_torn_last_line_in_a_run_moved_from_another_machine_mid_run(base_run, 
     err = capfd.readouterr().err
     assert f"{moved}: taking over the lock left by pid 4711 on host old-node, since yesterday" in err
     assert f"{moved / 'metrics.jsonl'}: line 7 is not a whole row" in err and "Traceback" not in err
+    assert f"warning: compile_cache={old_cache}: Not a directory; compiling without a cache" in err
     assert [r["iteration"] for r in _rows(moved)] == list(range(1, ITERATIONS + 3))
     assert artifacts.read_metrics(moved)["iteration"].tolist() == list(range(1, ITERATIONS + 3))
-    assert not (tmp_path / "elsewhere" / "base-2").exists() and checkpoint.steps(moved / "checkpoints")[-1] == 8
+    assert not (tmp_path / "elsewhere" / "base").exists() and checkpoint.steps(moved / "checkpoints")[-1] == 8
+    saved = yaml.safe_load((moved / "config.yaml").read_text())
+    assert (saved["runs_dir"], saved["run_name"]) == (str(moved.parent), "renamed")
+    assert json.loads((moved / "summary.json").read_text())["run_dir"] == str(moved)
+    assert str(base_run) not in (moved / "config.yaml").read_text() + (moved / "summary.json").read_text()
+
+
+def _older_layout(cfg: dict) -> dict:
+    """A run config as an older armjax wrote it (what `armjax.envs.migrate`
+    reads): every env setting flat (`env.min_obstacles`, `env.self_collision:
+    true`), the run's length at the top, a physics node; no `env.family`,
+    `env.robot` or `planning`, which came later."""
+    grouped = cfg["env"]
+    env = {k: v for k, v in grouped.items() if not isinstance(v, dict) or k == "reward_scales"}
+    for flat, place in migrate.FLAT_KEYS.items():
+        group, _, leaf = place.rpartition(".")
+        source = grouped.get(group, {}) if group else grouped
+        if leaf in source:
+            env[flat] = source[leaf]
+    for later in ("family", "robot", "pose_margin"):
+        env.pop(later, None)
+    old = {k: v for k, v in cfg.items() if k != "planning"}
+    old["ppo"] = {k: v for k, v in cfg["ppo"].items() if k != "total_env_steps"}
+    return {**old, "total_env_steps": cfg["ppo"]["total_env_steps"], "env": env,
+            "physics": {"backend": env["physics"], "constraints": env["constraints"]}}
+
+
+def test_a_run_of_an_older_armjax_resumes(copy):
+    """A newer armjax resuming a run an older one wrote: its config.yaml of
+    the older layout is read in today's, the checkpoint restores into it,
+    training goes on, and config.yaml is written anew in today's layout."""
+    old = _older_layout(yaml.safe_load((copy / "config.yaml").read_text()))
+    assert migrate.is_flat(old["env"]) and "total_env_steps" not in old["ppo"]
+    (copy / "config.yaml").write_text(yaml.safe_dump(old, sort_keys=False))
+    summary = _train(f"resume={copy}", EXTENDED)
+    assert summary["resumed_at_iteration"] == ITERATIONS
+    assert [r["iteration"] for r in _rows(copy)] == list(range(1, ITERATIONS + 3))
+    saved = yaml.safe_load((copy / "config.yaml").read_text())
+    assert "total_env_steps" not in saved and "physics" not in saved and not migrate.is_flat(saved["env"])
+    assert saved["ppo"]["total_env_steps"] == 64 * 8 * (ITERATIONS + 2) and saved["env"]["self_collision"]["enabled"]
+
+
+def test_a_run_of_a_newer_armjax_is_a_clear_error(copy):
+    """A config.yaml naming a setting this armjax does not know (written by a
+    newer one): one error naming it and the valid ones; nothing written."""
+    cfg = yaml.safe_load((copy / "config.yaml").read_text())
+    cfg["env"]["obstacles"]["shape"] = "box"
+    (copy / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in copy.rglob("*"))
+    with pytest.raises(ValueError, match=r"obstacles option\(s\) \['shape'\]; valid: min_count, max_count"):
+        config.compose([f"resume={copy}", EXTENDED])
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in copy.rglob("*")) == before
+
+
+def test_the_wall_clock_stepped_back_changes_no_timing(copy, monkeypatch):
+    """The wall clock stepped back an hour at every reading (NTP correcting
+    a drifted clock, a VM's clock resynchronised after a pause, an operator's
+    `date -s`): the run times itself with the monotonic clock
+    (time.perf_counter), so its rows keep a rising wall_s, every duration is
+    positive, and it checkpoints as it would have."""
+    now, steps = time.time(), itertools.count()
+    monkeypatch.setattr(time, "time", lambda: now - 3600.0 * next(steps))
+    summary = _train(f"resume={copy}", EXTENDED)
+    monkeypatch.undo()
+    assert next(steps) > 0  # the clock was read, and went back
+    rows = _rows(copy)[ITERATIONS:]
+    assert [r["iteration"] for r in rows] == [ITERATIONS + 1, ITERATIONS + 2]
+    walls = [r["wall_s"] for r in rows]
+    assert walls == sorted(walls) and 0 <= walls[0] <= summary["train_s"] + summary["checkpoint_s"] + 1.0
+    assert all(summary[k] >= 0 for k in ("setup_s", "train_s", "checkpoint_s", "total_s"))
+    assert summary["env_steps_per_s"] > 0 and checkpoint.steps(copy / "checkpoints")[-1] == ITERATIONS + 2
 
 
 def test_results_are_written_atomically(tmp_path, monkeypatch):
@@ -465,7 +581,7 @@ def test_results_are_written_atomically(tmp_path, monkeypatch):
     assert json.loads(path.read_text()) == {"a": 1} and [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
 
-@pytest.mark.parametrize("number", [errno.EROFS, errno.EDQUOT])
+@pytest.mark.parametrize("number", [errno.EROFS, errno.EDQUOT, errno.ESTALE])
 def test_a_refused_run_directory_is_one_line_and_nothing_written(tmp_path, monkeypatch, number):
     def refuse(runs_dir, name, fixed):
         raise OSError(number, os.strerror(number), str(Path(runs_dir) / name))
