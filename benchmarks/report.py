@@ -269,6 +269,15 @@ SIMPLE_SECTIONS = (
      "One obstacle policy with the deployment filter off and at several clearances "
      "(`python -m armjax deploy safety`).",
      ["filter", "success_rate", "collision_rate", "timeouts", "min_clearance_p5_m"]),
+    ("sweep", "Sweeps: a 3 × 2 grid with the basic launcher",
+     "`python train.py -m env=arm_reach seed=0,1,2 ppo.learning_rate=1e-3,3e-4` end to end, a fresh compile "
+     "cache; each run's held-out evaluation and times, then the whole command's wall time "
+     "(`benchmarks/sweep.py`).",
+     ["job", "swept", "status", "success", "collisions", "final_dist_cm", "setup_s", "train_s", "total_s"]),
+    ("seeds", "Seeds of one setting: vmapped in one process, or a process each",
+     "The same seeds trained as one vmapped `make_train` program and as one `python train.py` each, one after "
+     "the other, each from an empty compile cache; wall time from process start to exit (`benchmarks/seeds.py`).",
+     ["repeat", "way", "seeds", "processes", "wall_s", "setup_s", "train_s", "final_success"]),
 )
 
 
