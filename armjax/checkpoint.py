@@ -100,6 +100,29 @@ def remove_partial(directory: Path) -> list[int]:
     return sorted({n for _, n in found})
 
 
+def set_aside(mngr: ocp.CheckpointManager, damaged: list[int]) -> list[Path]:
+    """Renames damaged steps `<step>` to `<step>.damaged` (`-2`, ... if taken):
+    kept for a look, out of Orbax's sight (it reads only numbered steps);
+    the manager is reloaded. Orbax saves no step at or below its newest, so a
+    damaged newest step left in place would keep a resume from saving that
+    step again once retrained: it would stay damaged, and a second
+    interruption would lose the retrained iterations once more."""
+    moved = []
+    if jax.process_index() == 0:
+        for step in damaged:
+            source = _step_dir(mngr, step)
+            target, n = source.with_name(f"{step}.damaged"), 1
+            while target.exists():
+                n += 1
+                target = source.with_name(f"{step}.damaged-{n}")
+            os.rename(source, target)
+            moved.append(target)
+    if jax.process_count() > 1:
+        multihost_utils.sync_global_devices("armjax_checkpoint_set_aside")
+    mngr.reload()
+    return moved
+
+
 def describe_path(path: str, run_dir: Path) -> str:
     """A failed write's file for a message: a checkpoint's files as
     `checkpoint <step> (<dir>)`, others as they are."""

@@ -234,6 +234,11 @@ def restore(s: Training, mngr: Any) -> int | None:
         state, _, skipped = checkpoint.restore_valid(mngr, s.state)
         artifacts.report_skipped(skipped)
         s.state = parallel.place_like(state, s.state)
+        if skipped:  # newer than the restored step: set aside, so that their steps are saved anew
+            moved = checkpoint.set_aside(mngr, [step for step, _ in skipped])
+            if moved:  # the primary's
+                print(f"{s.run_dir / 'checkpoints'}: damaged {', '.join(p.name for p in moved)} kept beside the "
+                      f"others; training again from iteration {int(s.state.iteration)}", file=sys.stderr)
         return int(s.state.iteration)
     if s.warm is not None:
         s.state = parallel.place_like(s.state.replace(params=s.warm.params, obs_stats=s.warm.obs_stats), s.state)

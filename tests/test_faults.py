@@ -7,6 +7,7 @@ lock faults share one pair of real training processes (`racing`)."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import itertools
 import json
@@ -107,6 +108,27 @@ def test_damaged_newest_checkpoint_falls_back_to_an_intact_one(copy, damage, cap
 
 
 # resuming past a damaged checkpoint, end to end: tests/test_train.py
+
+
+def test_a_damaged_newest_checkpoint_is_set_aside_and_saved_anew(copy, capsys):
+    """A resume past a damaged newest checkpoint retrains its iterations and
+    saves that step again, intact. Orbax saves no step at or below the
+    newest it sees: left in place, the damaged step would stay, and a second
+    interruption would lose the retrained iterations once more. It is kept,
+    renamed, for a look."""
+    data = _largest_data_file(copy / "checkpoints" / str(ITERATIONS))
+    data.write_bytes(b"\0" * data.stat().st_size)
+    _train(f"resume={copy}", EXTENDED)
+    err = capsys.readouterr().err
+    assert f"checkpoint {ITERATIONS} skipped" in err
+    assert (f"{copy / 'checkpoints'}: damaged {ITERATIONS}.damaged kept beside the others; training again from "
+            f"iteration {ITERATIONS - 2}") in err
+    assert checkpoint.steps(copy / "checkpoints") == [ITERATIONS - 2, ITERATIONS, ITERATIONS + 2]
+    assert (copy / "checkpoints" / f"{ITERATIONS}.damaged").is_dir()
+    assert [r["iteration"] for r in _rows(copy)] == list(range(1, ITERATIONS + 3))
+    template = artifacts.load_run(copy).state
+    with contextlib.closing(checkpoint.manager(copy / "checkpoints")) as mngr:
+        assert int(checkpoint.restore(mngr, template, step=ITERATIONS).iteration) == ITERATIONS  # verified
 
 
 def test_every_checkpoint_damaged_is_one_clear_error(copy):
