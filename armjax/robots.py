@@ -25,6 +25,8 @@ import mujoco
 import numpy as np
 
 from armjax import kinematics, mjcf, urdf
+from armjax.physics import prepare_model
+from armjax.physics.chain import supports
 from armjax.self_collision.generate import compute_acm, save_acm
 from armjax.self_collision.matrix import ACM, check_acm
 from armjax.self_collision.stored import acm_path, load_acm
@@ -121,9 +123,6 @@ def acm(robot: str, model: mujoco.MjModel, samples: int = 100_000) -> ACM:
 def report(robot: str, model: mujoco.MjModel, checked: ACM, velocity: tuple[float, ...]) -> str:
     """What armjax reads off an arm, as text: joints, limits, masses, capsules,
     the self-collision pairs it checks, its reach, and whether `chain` simulates it."""
-    from armjax.physics import prepare_model
-    from armjax.physics.chain import supports
-
     chain = kinematics.chain_from_model(model)
     joints = model.actuator_trnid[:, 0]
     reach = max(float(np.linalg.norm(np.asarray(chain.ee_pos(q))))

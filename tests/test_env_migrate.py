@@ -1,6 +1,8 @@
 """Run configs with the env settings held flat (`env.min_obstacles`,
 `env.track_bank`, ...) read back in the grouped layout: `armjax.envs.nested`."""
 
+import dataclasses
+
 import pytest
 import yaml
 
@@ -39,6 +41,13 @@ def _built(env: dict):
     return envs.make_config(env["name"], **{k: v for k, v in env.items() if k != "name"})
 
 
+def _as_recorded(preset):
+    """A preset as an older run recorded it: the AUBO's speed limits and ACM
+    written out, where today's preset reads them off the arm (None)."""
+    return dataclasses.replace(preset, velocity_limits=(3.14,) * 3 + (2.6,) * 3,
+                               self_collision=dataclasses.replace(preset.self_collision, acm="aubo_i5"))
+
+
 def test_a_flat_env_config_is_the_same_task_grouped():
     assert set(FLAT_KEYS) <= set(FLAT_OBSTACLES) and is_flat(FLAT_OBSTACLES)
     grouped = nested(FLAT_OBSTACLES)
@@ -48,10 +57,12 @@ def test_a_flat_env_config_is_the_same_task_grouped():
         "guard": 0.005}
     # no track group in the reach family, and no tracking terms
     assert "track" not in grouped and "tracking" not in grouped["reward_scales"]
-    assert _built(grouped) == envs.make_config("arm_reach_obstacles")
+    recorded = _as_recorded(envs.make_config("arm_reach_obstacles"))
+    assert _built(grouped) == recorded
+    assert envs.from_config(recorded).velocity_limits == envs.make("arm_reach_obstacles").velocity_limits
     track = nested(FLAT_TRACK)
     assert track["family"] == "track" and track["track"]["bank"] == "banks/arm_track.npz"
-    assert _built(track) == envs.make_config("arm_track")
+    assert _built(track) == _as_recorded(envs.make_config("arm_track"))
     assert nested(grouped) is grouped and not is_flat(grouped)  # grouped stays as it is
 
 

@@ -120,7 +120,7 @@ def test_rules_refuse_an_action_a_rule_cannot_take():
 def test_limits_come_from_the_env(obstacle_env):
     env, lim = obstacle_env, safety.resolve(obstacle_env)
     assert np.allclose(lim.low, np.asarray(env.joint_low) + 0.01) and np.allclose(lim.jump, env.step_size)
-    assert np.allclose(lim.velocity, safety.LAG_STEPS * np.asarray(env.config.velocity_limits))
+    assert np.allclose(lim.velocity, safety.LAG_STEPS * np.asarray(env.velocity_limits))
     assert lim.dt == env.config.ctrl_dt and lim.self_pairs == env.self_collision.pairs
     with pytest.raises(ValueError, match="velocity_limits=.*need 6 values"):
         safety.resolve(env, safety.SafetyRules(velocity_limits=(1.0, 2.0)))
@@ -157,7 +157,7 @@ def injected(env, chk):
     step, hi = np.asarray(env.step_size), np.asarray(env.joint_high)
     home = np.asarray(env.scene.home, np.float64)
     e0 = np.eye(6)[0]
-    vl = np.asarray(env.config.velocity_limits)
+    vl = np.asarray(env.velocity_limits)
     at_limit = home.copy()
     at_limit[0] = hi[0] - 0.02
     out = {
