@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 from flax import serialization
 
-from armjax import checkpoint, config, rundir
+from armjax import checkpoint, config, robots, rundir
 from armjax.config import TrainConfig, build
 from armjax.envs.base import Env
 from armjax.normalize import RunningStats
@@ -60,6 +60,22 @@ def write_config(run_dir: Path, options: dict) -> None:
     """`options` (a config's plain form, `armjax.config.to_dict`) as the run's config.yaml."""
     Path(run_dir).mkdir(parents=True, exist_ok=True)
     rundir.write_atomic(Path(run_dir) / "config.yaml", yaml.safe_dump(options, sort_keys=False))
+
+
+ROBOT_REPORT = "robot.txt"
+
+
+def write_robot_report(run_dir: Path, env: Env) -> str | None:
+    """The run's arm as `python -m armjax robot` reports it (joints, limits,
+    capsules, checked pairs, chain support), kept beside its config: what the
+    policy was trained on. None for an env without an arm."""
+    c = env.config
+    if getattr(c, "robot", None) is None:
+        return None
+    checked = robots.acm(c.robot, env.model)
+    text = robots.report(c.robot, env.model, checked, tuple(env.velocity_limits))
+    rundir.write_atomic(Path(run_dir) / ROBOT_REPORT, text + "\n")
+    return text
 
 
 def write_json(path: Path, doc: Any) -> None:

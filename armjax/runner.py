@@ -249,6 +249,9 @@ def start(s: Training) -> tuple[Any, int | None]:
     """The run directory, its config and the restored state: (manager, resumed at)."""
     if s.primary:
         artifacts.write_config(s.run_dir, to_dict(s.cfg))
+        report = artifacts.write_robot_report(s.run_dir, s.env)
+        if report is not None:
+            print(f"{report.splitlines()[0]} (report: {s.run_dir / artifacts.ROBOT_REPORT})")
     mngr = checkpoint.manager(s.run_dir / "checkpoints")
     try:
         return mngr, restore(s, mngr)

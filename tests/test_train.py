@@ -69,6 +69,7 @@ def test_run_directory_and_bitwise_resume_after_sigkill_ctrl_c_and_a_damaged_che
     tmp_path, stdout = reference_run
     assert "deterministic" in stdout and "compile" in stdout
     full = tmp_path / "full"
+    assert (full / "robot.txt").read_text().startswith("arm aubo_i5: 6 joints")  # the arm it was trained on
     for name in ("config.yaml", "metrics.jsonl", "eval.json", "summary.json"):
         assert (full / name).exists(), name
     assert any((full / "tb").iterdir())
