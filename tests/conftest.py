@@ -2,6 +2,20 @@ import os
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
+# XLA:CPU compiles fast and optimizes little: almost every program of the
+# suite runs once or for a few short iterations, so its compile is what it
+# costs. The elemental emitters (as armjax.evaluate compiles its one-shot
+# evaluation) at LLVM -O1 cut a third to a half of XLA's compile time: the
+# same HLO and outcomes, a float's last bits may differ from a default compile.
+# (-O0 with them would be quicker still, but vmapped steps and vector_step
+# then differ in their last bits, which tests/test_env.py checks they do not.)
+# Set before JAX starts, and in the environment, so that train.py
+# subprocesses and notebook kernels compile the same way and share the
+# suite's compile cache with it. ARMJAX_TEST_XLA=default: XLA's defaults.
+if os.environ.get("ARMJAX_TEST_XLA") != "default":
+    fast = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=1"
+    os.environ["XLA_FLAGS"] = f"{fast} {os.environ.get('XLA_FLAGS', '')}".strip()  # the caller's flags win
+
 import jax
 import numpy as np
 import pytest

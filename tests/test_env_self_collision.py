@@ -60,10 +60,11 @@ def test_self_proximity_costs_only_within_its_margin(state_at):
     assert env.reward_scales["self_proximity"] < 0 and "self_proximity" in env.reward_terms
     home = np.asarray(env.scene.home)
     near = home.copy()
+    clearance = jax.jit(env.self_clearance)  # one compile, not one dispatch per op and pose
     # fold the forearm towards the upper arm until its links are 0-1 cm apart
     for angle in np.linspace(0.0, 3.0, 301):
         near[2] = angle
-        gap = float(env.self_clearance(jnp.asarray(near)))
+        gap = float(clearance(jnp.asarray(near)))
         if 0.0 < gap < env.config.self_collision.proximity_margin / 2:
             break
     else:

@@ -135,13 +135,17 @@ def test_one_update_lowers_the_loss_on_a_fixed_batch(reach_env):
     import optax
 
     opt = optax.adam(1e-3)
-    params, state = ts.params, opt.init(ts.params)
-    before = float(loss(params))
+
+    @jax.jit  # one compile, not one per op
+    def step(params, state):
+        upd, state = opt.update(jax.grad(loss)(params), state)
+        return optax.apply_updates(params, upd), state
+
+    params, state, jitted = ts.params, opt.init(ts.params), jax.jit(loss)
+    before = float(jitted(params))
     for _ in range(5):
-        g = jax.grad(loss)(params)
-        upd, state = opt.update(g, state)
-        params = optax.apply_updates(params, upd)
-    assert float(loss(params)) < before
+        params, state = step(params, state)
+    assert float(jitted(params)) < before
 
 
 def test_train_vmaps_over_seeds(reach_env):
