@@ -53,8 +53,11 @@ def test_a_urdf_trains_with_robot_set_and_nothing_else(arm, cache):
 def test_an_edited_urdf_is_converted_again(arm, cache, tmp_path):
     edited = tmp_path / "my_arm.urdf"
     edited.write_text(arm.read_text().replace('velocity="3.14"', 'velocity="2.0"', 1))
+    # the original converted here too: xdist may run this test on a worker that never saw the first
+    original = envs.make("arm_reach", robot=str(arm), physics="mujoco")
     env = envs.make("arm_reach", robot=str(edited), physics="mujoco")
-    assert env.velocity_limits[0] == 2.0 and len(list(cache.glob("my_arm-*"))) == 2
+    assert original.velocity_limits[0] == 3.14 and env.velocity_limits[0] == 2.0
+    assert len(list(cache.glob("my_arm-*"))) == 2
 
 
 def test_the_report_names_what_armjax_reads_off_the_arm(arm, capsys):
