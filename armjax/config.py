@@ -245,6 +245,16 @@ def check_overrides(overrides: list[str]) -> None:
             node = task if path[:depth + 1] == ["env"] else _dataclass(typing.get_type_hints(node)[part])
 
 
+def start_distributed(overrides: list[str]) -> None:
+    """JAX's multi-host runtime, started from `distributed.*=` overrides
+    before composing: presets resolve settings by the default backend
+    (`per_backend`), and JAX's runtime must start before its backends do."""
+    given = {k.removeprefix("distributed."): yaml.safe_load(v) for k, _, v in (o.partition("=") for o in overrides)
+             if k.startswith("distributed.")}
+    if given.get("enabled") is True:
+        parallel.initialize_distributed(schema.build(parallel.DistributedConfig, given, "distributed"))
+
+
 def compose(overrides: list[str] | None = None) -> TrainConfig:
     """The config `python train.py <overrides>` would run, built and checked.
 
@@ -255,6 +265,7 @@ def compose(overrides: list[str] | None = None) -> TrainConfig:
     if any(o.startswith("resume=") and o != "resume=null" for o in overrides):
         return resume_config(overrides)
     check_overrides(overrides)
+    start_distributed(overrides)
     register(env_class(overrides))
     try:
         with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base=None):
@@ -365,10 +376,11 @@ def _bad_value(e: ConfigCompositionException) -> str:
     cause = e.__cause__
     if isinstance(cause, ValidationError):
         key = cause.full_key
-        kind = {"Integer": "an integer", "Float": "a number", "Boolean": "true or false"}
-        wanted = next((v for k, v in kind.items() if k in str(cause)), "of the schema's type")
+        # OmegaConf's wording: "could not be converted to Integer", "is not a valid bool"
+        kind = {"Integer": "an integer", "Float": "a number", "Boolean": "true or false", "bool": "true or false"}
+        wanted = next((f"must be {v}" for k, v in kind.items() if k in str(cause)), str(cause).splitlines()[0])
         value = next((o.split("=", 1)[1] for o in str(e).split() if o.startswith(f"{key}=")), None)
-        return f"{key}={value if value is not None else '?'}: must be {wanted}"
+        return f"{key}={value if value is not None else '?'}: {wanted}"
     return str(e).splitlines()[0]
 
 

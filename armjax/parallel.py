@@ -54,6 +54,8 @@ def initialize_distributed(config: DistributedConfig) -> bool:
     """
     if not config.enabled:
         return False
+    if jax.distributed.is_initialized():  # by `config.compose`, before it resolved the presets
+        return True
     kwargs = {k: getattr(config, k) for k in ("coordinator_address", "num_processes", "process_id")
               if getattr(config, k) is not None}
     jax.distributed.initialize(**kwargs)

@@ -225,6 +225,8 @@ def test_metrics_are_cut_back_to_the_restored_iteration(copy):
     ("ppo.total_env_steps=abc", "ppo.total_env_steps=abc: must be a number"),
     ("ppo.total_env_steps=-1", "ppo.total_env_steps=-1.0: must be > 0"),
     ("seed=1.5", "seed=1.5: must be an integer"),
+    ("ppo.anneal_lr=maybe", "ppo.anneal_lr=maybe: must be true or false"),
+    ("planning.hard=maybe", "planning.hard=maybe: must be true or false"),
     ("eval_episodes=-3", "eval_episodes=-3: must be >= 0"),
     ("env.success.radius=0", "env.success.radius=0.0: must be > 0"),
     ("curriculum.threshold=2", "curriculum.threshold=2.0: must be (0, 1]"),

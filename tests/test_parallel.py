@@ -98,6 +98,20 @@ def test_two_processes_train_as_one_and_resume_bit_for_bit_on_two_devices_of_one
     _assert_same(resumed, reference)
 
 
+def test_a_distributed_start_composes_a_preset_that_reads_the_backend():
+    """`per_backend` (arm_reach_obstacles' sizes) asks JAX for its default
+    backend, which starts the backends; JAX's multi-host runtime must start
+    before them, so `compose` starts it first."""
+    code = ("import jax; from armjax import config; "
+            f"cfg = config.compose(['env=arm_reach_obstacles', 'distributed.enabled=true', "
+            f"'distributed.coordinator_address=localhost:{_free_port()}', 'distributed.num_processes=1', "
+            "'distributed.process_id=0']); "
+            "print(jax.distributed.is_initialized(), cfg.ppo.num_envs)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["True", "1024"]
+
+
 def test_device_choice_errors_name_the_value_and_the_choices():
     n = len(jax.devices())
     assert parallel.select_devices("all") == jax.devices()
