@@ -45,11 +45,16 @@ def preset(name: str) -> dict:
     if not path.is_file():
         raise ValueError(f"unknown environment {name!r}; registered: {', '.join(names())}")
     doc = yaml.safe_load(path.read_text()) or {}
-    base: dict = {}
-    for entry in doc.pop("defaults", []):
-        if entry != "_self_":
-            base = schema.merge(base, preset(entry))
-    return schema.merge(base, doc)
+    entries = doc.pop("defaults", [])
+    # as Hydra composes env=<name> (tests/test_config.py checks it does):
+    # a preset's own values where its list has _self_, else after its defaults
+    entries = entries if "_self_" in entries else [*entries, "_self_"]
+    merged: dict = {}
+    for entry in entries:
+        if not isinstance(entry, str):
+            raise ValueError(f"{path}: defaults entry {entry!r}; an env preset lists other env presets by name")
+        merged = schema.merge(merged, doc if entry == "_self_" else preset(entry))
+    return merged
 
 
 def family(options: dict) -> Family:
