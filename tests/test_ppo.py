@@ -8,6 +8,8 @@ import pytest
 from armjax import envs, spaces
 from armjax.normalize import RunningStats
 from armjax.ppo import PPOConfig, losses, make_train
+from armjax.ppo.config import SHUFFLES
+from armjax.ppo.train import DEALS
 
 
 def _gae_numpy(r, v, done, trunc, v_final, v_last, gamma, lam):
@@ -165,6 +167,26 @@ def test_config_validation_names_the_bad_value():
         PPOConfig(ratio="both")
     with pytest.raises(ValueError, match="not divisible by num_minibatches = 7"):
         PPOConfig(num_envs=32, rollout_length=8, num_minibatches=7)
+    with pytest.raises(ValueError, match=r"ppo.shuffle='rows'; choose one of \('steps', 'segments'\)"):
+        PPOConfig(shuffle="rows")
+    with pytest.raises(ValueError, match="deals whole envs into minibatches: num_envs = 12 is not divisible"):
+        PPOConfig(num_envs=12, rollout_length=8, num_minibatches=8, shuffle="segments")
+
+
+@pytest.mark.parametrize("shuffle", SHUFFLES)
+def test_each_epoch_deals_every_step_once(shuffle):
+    """Both shuffles deal each (step, env) of the rollout into exactly one
+    minibatch; `segments` keeps an env's steps together, `steps` mixes them."""
+    assert tuple(DEALS) == SHUFFLES
+    t, e, m = 4, 8, 4
+    step, env = np.meshgrid(np.arange(t), np.arange(e), indexing="ij")
+    batch = {"step": jnp.asarray(step), "env": jnp.asarray(env), "obs": jnp.zeros((t, e, 3))}
+    dealt = DEALS[shuffle](batch, jax.random.PRNGKey(0), m)
+    assert dealt["obs"].shape == (m, t * e // m, 3)
+    pairs = {(int(a), int(b)) for a, b in zip(dealt["step"].ravel(), dealt["env"].ravel())}
+    assert len(pairs) == t * e
+    envs_per_minibatch = [len(set(np.asarray(x).tolist())) for x in dealt["env"]]
+    assert (envs_per_minibatch == [e // m] * m) == (shuffle == "segments")
 
 
 @pytest.mark.slow

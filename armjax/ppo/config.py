@@ -15,6 +15,11 @@ import math
 from armjax import schema
 
 RATIOS = ("joint", "per_head")
+# how an epoch deals the rollout into minibatches: every env step on its own,
+# or each env's whole rollout segment together (brax's way: one sort of
+# num_envs keys, where XLA:CPU's sort of every step's is 30 % of an arm_reach
+# iteration; benchmarks/results/choices.md)
+SHUFFLES = ("steps", "segments")
 ACTIVATION_NAMES = ("tanh", "relu", "elu", "silu", "gelu")  # armjax.ppo.networks.ACTIVATIONS
 # the allowed values of each numeric setting (armjax.schema.check)
 LIMITS = {
@@ -52,6 +57,7 @@ class PPOConfig:
     # costs a reset of every env (a trained obstacle policy ends ~6% a step)
     max_reset_fraction: float = 1 / 8
     ratio: str = "joint"
+    shuffle: str = "steps"
     # float: the command line writes it as 3e5; one default, read by `train.py` too
     total_env_steps: float = 1.5e6
 
@@ -63,6 +69,11 @@ class PPOConfig:
             raise ValueError(f"ppo.activation={self.activation!r}; choose one of {', '.join(ACTIVATION_NAMES)}")
         if self.ratio not in RATIOS:
             raise ValueError(f"ppo.ratio={self.ratio!r}; choose one of {RATIOS}")
+        if self.shuffle not in SHUFFLES:
+            raise ValueError(f"ppo.shuffle={self.shuffle!r}; choose one of {SHUFFLES}")
+        if self.shuffle == "segments" and self.num_envs % self.num_minibatches:
+            raise ValueError(f"ppo.shuffle=segments deals whole envs into minibatches: num_envs = {self.num_envs} "
+                             f"is not divisible by num_minibatches = {self.num_minibatches}")
         batch = self.num_envs * self.rollout_length
         if batch % self.num_minibatches:
             raise ValueError(

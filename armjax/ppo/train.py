@@ -101,6 +101,29 @@ def episode_summary(metrics: dict, axis_name: str | None = None) -> dict:
     }
 
 
+def deal_steps(batch: Any, key: jax.Array, num_minibatches: int) -> Any:
+    """A rollout's (T, E, ...) leaves as (num_minibatches, T·E / num_minibatches, ...):
+    every env step on its own, in one random order."""
+    flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), batch)
+    n = jax.tree.leaves(flat)[0].shape[0]
+    perm = jax.random.permutation(key, n)
+    return jax.tree.map(lambda x: x[perm].reshape((num_minibatches, n // num_minibatches) + x.shape[1:]), flat)
+
+
+def deal_segments(batch: Any, key: jax.Array, num_minibatches: int) -> Any:
+    """As `deal_steps`, but each env's whole segment of T steps goes into one
+    minibatch, envs in a random order: one sort of E keys (argsort of random
+    bits; `permutation` sorts twice)."""
+    t, e = jax.tree.leaves(batch)[0].shape[:2]
+    perm = jnp.argsort(jax.random.bits(key, (e,)))
+    size = t * e // num_minibatches
+    return jax.tree.map(lambda x: jnp.swapaxes(x[:, perm], 0, 1).reshape((num_minibatches, size) + x.shape[2:]),
+                        batch)
+
+
+DEALS = {"steps": deal_steps, "segments": deal_segments}  # ppo.shuffle
+
+
 def values_where(
     value_fn: Callable[[jax.Array], jax.Array], obs: jax.Array, mask: jax.Array, max_rows: int
 ) -> jax.Array:
@@ -153,7 +176,6 @@ def make_train(
     else:
         lr = c.learning_rate
     optimizer = optax.chain(optax.clip_by_global_norm(c.max_grad_norm), optax.adam(lr, eps=1e-5))
-    minibatch_size = c.steps_per_iteration // c.num_minibatches
     v_reset = jax.vmap(env.reset)
     max_resets = max(1, int(c.num_envs * c.max_reset_fraction))
 
@@ -285,12 +307,10 @@ def make_train(
         terms = {**terms, "grad_norm": optax.tree.norm(grads)}
         return (optax.apply_updates(params, updates), opt_state), terms
 
-    def epoch(flat, carry, k):
-        perm = jax.random.permutation(k, c.steps_per_iteration)
-        shuffled = jax.tree.map(
-            lambda x: x[perm].reshape((c.num_minibatches, minibatch_size) + x.shape[1:]), flat
-        )
-        return jax.lax.scan(minibatch, carry, shuffled)
+    deal = DEALS[c.shuffle]
+
+    def epoch(batch, carry, k):
+        return jax.lax.scan(minibatch, carry, deal(batch, k, c.num_minibatches))
 
     def fit_metrics(ts, params, terms, traj, returns) -> dict:
         """The loss terms, explained variance, learning rate and a divergence count."""
@@ -313,9 +333,8 @@ def make_train(
             ts = ts.replace(env_state=ts.env_state.replace(info={**ts.env_state.info, "task": task}))
         env_state, running_return, traj, returns_seen, raw_obs = rollout(ts, own(k_roll))
         advantages, returns, return_stats = advantages_of(ts, env_state, traj, returns_seen)
-        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), (traj, advantages, returns))
         (params, opt_state), terms = jax.lax.scan(
-            functools.partial(epoch, flat), (ts.params, ts.opt_state),
+            functools.partial(epoch, (traj, advantages, returns)), (ts.params, ts.opt_state),
             jax.random.split(own(k_perm), c.num_epochs),
         )
 
