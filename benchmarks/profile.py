@@ -61,7 +61,7 @@ from armjax.config import build, compose
 from armjax.envs.base import vector_step
 from armjax.ppo import losses
 from armjax.ppo.networks import ActorCritic
-from armjax.ppo.train import Transition, episode_summary, values_where
+from armjax.ppo.train import DEALS, Transition, episode_summary, values_where
 from armjax.runner import Guard, _rows, lowerings, schedule
 from benchmarks.common import RESULTS_DIR, machine, machine_tag, print_table, run_timed, write_results
 
@@ -254,17 +254,15 @@ def update_parts(trainer, space) -> dict[str, Callable]:
     """The update as the trainer's (epochs of dealing the rollout into
     minibatches and a scan over them), and its parts: one epoch's minibatches
     through the loss alone, with its gradient, and with the optimizer step
-    too; the orders (`ppo.shuffle`'s) alone, the gathers alone, and the other
-    shuffle's order as the alternative."""
+    too; `ppo.shuffle`'s deal alone, and the other shuffle's as the alternative."""
     c, net = trainer.config, trainer.network
     steps = c.num_epochs * c.num_minibatches
     lr = optax.linear_schedule(c.learning_rate, 0.0, c.num_iterations * steps) if c.anneal_lr else c.learning_rate
     optimizer = optax.chain(optax.clip_by_global_norm(c.max_grad_norm), optax.adam(lr, eps=1e-5))
-    size = c.steps_per_iteration // c.num_minibatches
-    orders = {"steps": lambda k: jax.random.permutation(k, c.steps_per_iteration),
-              "segments": lambda k: jnp.argsort(jax.random.bits(k, (c.num_envs,)))}
-    deal = {"steps": lambda x, p: x.reshape((-1,) + x.shape[2:])[p],
-            "segments": lambda x, p: jnp.swapaxes(x[:, p], 0, 1)}[c.shuffle]
+    deal, other = DEALS[c.shuffle], DEALS[next(name for name in DEALS if name != c.shuffle)]
+
+    def lean(batch):  # what the loss reads
+        return (batch[0]._replace(metrics={}), *batch[1:])
 
     def loss_fn(params, mb, adv, ret):
         dist, values = net.apply(params, mb.obs)
@@ -282,12 +280,9 @@ def update_parts(trainer, space) -> dict[str, Callable]:
         updates, opt_state = optimizer.update(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), {**terms, "grad_norm": optax.tree.norm(grads)}
 
-    def shuffle(batch, perm):
-        return jax.tree.map(lambda x: deal(x, perm).reshape((c.num_minibatches, size) + x.shape[2:]), batch)
-
     def update(params, opt_state, batch, keys):
         def epoch(carry, k):
-            return jax.lax.scan(minibatch, carry, shuffle(batch, orders[c.shuffle](k)))
+            return jax.lax.scan(minibatch, carry, deal(batch, k, c.num_minibatches))
 
         return jax.lax.scan(epoch, (params, opt_state), keys)
 
@@ -301,12 +296,10 @@ def update_parts(trainer, space) -> dict[str, Callable]:
 
         return jax.lax.scan(step, jax.tree.map(jnp.zeros_like, params), mbs)[0]
 
-    other = next(name for name in orders if name != c.shuffle)
     return {"update": update, "forward": forward, "forward_backward": forward_backward,
             "epoch_steps": lambda params, opt_state, mbs: jax.lax.scan(minibatch, (params, opt_state), mbs),
-            "order": lambda keys: jax.lax.map(orders[c.shuffle], keys),
-            "alternative": lambda keys: jax.lax.map(orders[other], keys),
-            "gather": lambda batch, perms: jax.lax.map(lambda p: shuffle(batch, p), perms)}
+            "deal": lambda batch, keys: jax.lax.map(lambda k: deal(lean(batch), k, c.num_minibatches), keys),
+            "alternative": lambda batch, keys: jax.lax.map(lambda k: other(lean(batch), k, c.num_minibatches), keys)}
 
 
 def time_part(fn: Callable, args: tuple, repeats: int) -> tuple[float, float, Any]:
@@ -336,10 +329,12 @@ def time_parts(env, space, trainer, ts, repeats: int) -> tuple[dict[str, float],
     run("stats", after["stats"], ts, traj, raw_obs, ret)
     keys = jax.random.split(key, c.num_epochs)
     run("update", up["update"], ts.params, ts.opt_state, (traj, adv, ret), keys)
+    run("deal", up["deal"], (traj, adv, ret), keys)
+    if c.num_envs % c.num_minibatches == 0:  # strata deals envs evenly
+        run("alternative", up["alternative"], (traj, adv, ret), keys)
+    else:
+        ms["alternative"], compile_s["alternative"] = float("nan"), None
     lean = (traj._replace(metrics={}), adv, ret)  # what the loss reads
-    perms = run("order", up["order"], keys)
-    run("alternative", up["alternative"], keys)
-    run("gather", up["gather"], lean, perms)
     mbs = jax.tree.map(lambda x: x.reshape((c.num_minibatches, -1) + x.shape[2:]), lean)
     run("forward", up["forward"], ts.params, mbs)
     run("forward_backward", up["forward_backward"], ts.params, mbs)
@@ -364,18 +359,17 @@ def iteration_rows(trainer, physics: str, ms: dict, compile_s: dict, iteration_m
         ("  rest: bootstrap values, stacking", ms["rollout"] - ms["env"] - ms["policy"], t, None),
         ("GAE (with the last value)", ms["gae"], 1, "gae"),
         (f"update ({e} epochs x {m} minibatches)", ms["update"], e * m, "update"),
-        (f"  order: shuffle={c.shuffle} ({e}x)", ms["order"], e, "order"),
-        (f"  gather into minibatches ({e}x)", ms["gather"], e, "gather"),
+        (f"  deal into minibatches: shuffle={c.shuffle} ({e}x)", ms["deal"], e, "deal"),
         (f"  forward: loss ({e * m}x)", e * ms["forward"], e * m, "forward"),
         (f"  backward ({e * m}x)", e * (ms["forward_backward"] - ms["forward"]), e * m, None),
         (f"  optimizer: clip, Adam, apply ({e * m}x)", e * steps, e * m, None),
-        ("  rest of the update", ms["update"] - ms["order"] - ms["gather"] - e * ms["epoch_steps"], 1, None),
+        ("  rest of the update", ms["update"] - ms["deal"] - e * ms["epoch_steps"], 1, None),
         ("statistics and metrics", ms["stats"], 1, "stats"),
     ]
     total = ms["rollout"] + ms["gae"] + ms["update"] + ms["stats"]
     parts.append(("sum of parts (rollout + GAE + update + statistics)", total, 1, None))
-    other = next(name for name in ("steps", "segments") if name != c.shuffle)
-    parts.append((f"alternative: the order of shuffle={other} ({e}x)", ms["alternative"], e, "alternative"))
+    other = next(name for name in DEALS if name != c.shuffle)
+    parts.append((f"alternative: shuffle={other}'s deal ({e}x)", ms["alternative"], e, "alternative"))
     return [{"table": "iteration", "part": name, "ms_per_iteration": v, "share": v / iteration_ms,
              "ms_per_call": v / calls, "compile_s": compile_s.get(timed)} for name, v, calls, timed in parts]
 

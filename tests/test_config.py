@@ -84,7 +84,8 @@ def test_env_picks_its_experiment_and_the_command_line_wins():
 
 def test_defaults_live_in_the_dataclasses():
     cfg = compose([])
-    assert cfg.ppo == PPOConfig()
+    trainer = yaml.safe_load((CONFIG_DIR / "experiment" / "arm_reach.yaml").read_text())["ppo"]
+    assert cfg.ppo == PPOConfig(**trainer)  # the dataclass's defaults but those its experiment names
     env = {k: v for k, v in to_dict(cfg)["env"].items() if k != "physics"}
     preset = yaml.safe_load((CONFIG_DIR / "env" / "arm_reach.yaml").read_text())
 

@@ -167,26 +167,30 @@ def test_config_validation_names_the_bad_value():
         PPOConfig(ratio="both")
     with pytest.raises(ValueError, match="not divisible by num_minibatches = 7"):
         PPOConfig(num_envs=32, rollout_length=8, num_minibatches=7)
-    with pytest.raises(ValueError, match=r"ppo.shuffle='rows'; choose one of \('steps', 'segments'\)"):
+    with pytest.raises(ValueError, match=r"ppo.shuffle='rows'; choose one of \('steps', 'strata'\)"):
         PPOConfig(shuffle="rows")
-    with pytest.raises(ValueError, match="deals whole envs into minibatches: num_envs = 12 is not divisible"):
-        PPOConfig(num_envs=12, rollout_length=8, num_minibatches=8, shuffle="segments")
+    with pytest.raises(ValueError, match="strata deals envs evenly into minibatches: num_envs = 12 is not divisible"):
+        PPOConfig(num_envs=12, rollout_length=8, num_minibatches=8, shuffle="strata")
 
 
 @pytest.mark.parametrize("shuffle", SHUFFLES)
 def test_each_epoch_deals_every_step_once(shuffle):
     """Both shuffles deal each (step, env) of the rollout into exactly one
-    minibatch; `segments` keeps an env's steps together, `steps` mixes them."""
+    minibatch; `strata` gives every minibatch E / M envs at each step, and an
+    env's steps fall into different minibatches."""
     assert tuple(DEALS) == SHUFFLES
-    t, e, m = 4, 8, 4
+    t, e, m = 16, 64, 8
     step, env = np.meshgrid(np.arange(t), np.arange(e), indexing="ij")
     batch = {"step": jnp.asarray(step), "env": jnp.asarray(env), "obs": jnp.zeros((t, e, 3))}
-    dealt = DEALS[shuffle](batch, jax.random.PRNGKey(0), m)
+    dealt = jax.tree.map(np.asarray, DEALS[shuffle](batch, jax.random.PRNGKey(0), m))
     assert dealt["obs"].shape == (m, t * e // m, 3)
-    pairs = {(int(a), int(b)) for a, b in zip(dealt["step"].ravel(), dealt["env"].ravel())}
+    pairs = set(zip(dealt["step"].ravel().tolist(), dealt["env"].ravel().tolist()))
     assert len(pairs) == t * e
-    envs_per_minibatch = [len(set(np.asarray(x).tolist())) for x in dealt["env"]]
-    assert (envs_per_minibatch == [e // m] * m) == (shuffle == "segments")
+    per_step = np.stack([np.bincount(s, minlength=t) for s in dealt["step"]])
+    assert (per_step == e // m).all() == (shuffle == "strata")
+    # how many of its steps an env has in a minibatch: mixed, never all 16 (a whole segment)
+    counts = np.stack([np.bincount(x, minlength=e) for x in dealt["env"]])
+    assert counts.max() < t and len(np.unique(counts)) > 2
 
 
 @pytest.mark.slow

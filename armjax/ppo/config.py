@@ -3,8 +3,9 @@
 The defaults are the `arm_reach` recipe, chosen for wall-clock time to 98 %
 success on a 2-core CPU, where the PPO update, not the physics, sets the
 pace: 1024 envs × 16-step rollouts, 4 epochs × 8 minibatches, separate
-64-64 tanh trunks. Experiment presets (`armjax/configs/experiment`) change
-what a task needs. Pure Python, so the command line reads it before JAX loads.
+64-64 tanh trunks; its preset adds `shuffle: strata`, which the other
+presets take once their figures are measured with it. Experiment presets
+(`armjax/configs/experiment`) change what a task needs. Pure Python, so the command line reads it before JAX loads.
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ from armjax import schema
 
 RATIOS = ("joint", "per_head")
 # how an epoch deals the rollout into minibatches: every env step on its own,
-# or each env's whole rollout segment together (brax's way: one sort of
-# num_envs keys, where XLA:CPU's sort of every step's is 30 % of an arm_reach
+# or stratified by time (`ppo.train.deal_strata`: one sort of num_envs keys,
+# where XLA:CPU's permutation of every step is 30 % of an arm_reach
 # iteration; benchmarks/results/choices.md)
-SHUFFLES = ("steps", "segments")
+SHUFFLES = ("steps", "strata")
 ACTIVATION_NAMES = ("tanh", "relu", "elu", "silu", "gelu")  # armjax.ppo.networks.ACTIVATIONS
 # the allowed values of each numeric setting (armjax.schema.check)
 LIMITS = {
@@ -71,8 +72,8 @@ class PPOConfig:
             raise ValueError(f"ppo.ratio={self.ratio!r}; choose one of {RATIOS}")
         if self.shuffle not in SHUFFLES:
             raise ValueError(f"ppo.shuffle={self.shuffle!r}; choose one of {SHUFFLES}")
-        if self.shuffle == "segments" and self.num_envs % self.num_minibatches:
-            raise ValueError(f"ppo.shuffle=segments deals whole envs into minibatches: num_envs = {self.num_envs} "
+        if self.shuffle != "steps" and self.num_envs % self.num_minibatches:
+            raise ValueError(f"ppo.shuffle={self.shuffle} deals envs evenly into minibatches: num_envs = {self.num_envs} "
                              f"is not divisible by num_minibatches = {self.num_minibatches}")
         batch = self.num_envs * self.rollout_length
         if batch % self.num_minibatches:

@@ -110,18 +110,27 @@ def deal_steps(batch: Any, key: jax.Array, num_minibatches: int) -> Any:
     return jax.tree.map(lambda x: x[perm].reshape((num_minibatches, n // num_minibatches) + x.shape[1:]), flat)
 
 
-def deal_segments(batch: Any, key: jax.Array, num_minibatches: int) -> Any:
-    """As `deal_steps`, but each env's whole segment of T steps goes into one
-    minibatch, envs in a random order: one sort of E keys (argsort of random
-    bits; `permutation` sorts twice)."""
+def deal_strata(batch: Any, key: jax.Array, num_minibatches: int) -> Any:
+    """As `deal_steps`, stratified by time: every minibatch takes E / M envs
+    at each of the T steps, a window at a random offset per step over one
+    random order of the envs. An env then falls into a minibatch at a
+    binomial number of its steps, as under `deal_steps`, for one sort of E
+    keys (argsort of random bits) where `permutation` sorts T·E keys twice."""
     t, e = jax.tree.leaves(batch)[0].shape[:2]
-    perm = jnp.argsort(jax.random.bits(key, (e,)))
-    size = t * e // num_minibatches
-    return jax.tree.map(lambda x: jnp.swapaxes(x[:, perm], 0, 1).reshape((num_minibatches, size) + x.shape[2:]),
-                        batch)
+    k_order, k_shift = jax.random.split(key)
+    order = jnp.argsort(jax.random.bits(k_order, (e,)))
+    shift = jax.random.randint(k_shift, (t, 1), 0, e)
+    index = order[(jnp.arange(e)[None, :] + shift) % e]  # (T, E): step t's envs, minibatch by minibatch
+
+    def one(x):
+        x = jnp.take_along_axis(x, index.reshape(index.shape + (1,) * (x.ndim - 2)), axis=1)
+        x = x.reshape((t, num_minibatches, e // num_minibatches) + x.shape[2:])
+        return jnp.swapaxes(x, 0, 1).reshape((num_minibatches, t * e // num_minibatches) + x.shape[3:])
+
+    return jax.tree.map(one, batch)
 
 
-DEALS = {"steps": deal_steps, "segments": deal_segments}  # ppo.shuffle
+DEALS = {"steps": deal_steps, "strata": deal_strata}  # ppo.shuffle
 
 
 def values_where(
