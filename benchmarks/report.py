@@ -345,6 +345,27 @@ def _robust_section(docs: dict, results: Path) -> list[str]:
     return lines
 
 
+def _profile_section(docs: dict) -> list[str]:
+    """`benchmarks/profile.py`'s tables per file: the whole command cold and
+    warm, each program's compile, each part of an iteration, the host's work."""
+    found = {k: v for k, v in docs.items() if k.startswith("profile-")}
+    if not found:
+        return []
+    lines = ["## Where a start spends its time", "",
+             "`python benchmarks/profile.py --env <task> --whole cold-warm [-- overrides]`: the whole command "
+             "in fresh processes, then each program's compile and each part of a PPO iteration compiled alone "
+             "(parts of the update are timed alone, so they need not add up to it).", ""]
+    for name, doc in found.items():
+        lines += [f"### {name}", "", machine_line(doc), ""]
+        if doc["config"].get("command"):
+            lines += [f"`{doc['config']['command']}`", ""]
+        for kind in dict.fromkeys(r.get("table") for r in doc["rows"]):
+            rows = [{k: v for k, v in r.items() if k not in ("table", "command")} for r in doc["rows"]
+                    if r.get("table") == kind]
+            lines += table(rows, list(dict.fromkeys(k for r in rows for k in r))) + [""]
+    return lines
+
+
 def _simple_sections(docs: dict) -> list[str]:
     lines = []
     for prefix, title, intro, columns in SIMPLE_SECTIONS:
@@ -366,7 +387,7 @@ def build(results: Path, exclude: tuple[str, ...]) -> Path:
                          ("arm_reach_workspace-", "arm_reach_workspace"),
                          ("arm_reach_obstacles_workspace-", "arm_reach_obstacles_workspace")):
         lines += _command_section({k: v for k, v in docs.items() if k.startswith(prefix)}, task)
-    lines += _robust_section(docs, results) + _simple_sections(docs)
+    lines += _robust_section(docs, results) + _profile_section(docs) + _simple_sections(docs)
     for notes in ("choices.md", "faults.md"):  # hand-written: how the presets were chosen, fault injection
         if (results / notes).exists():
             lines += [(results / notes).read_text().rstrip(), ""]
