@@ -16,11 +16,7 @@ import math
 from armjax import schema
 
 RATIOS = ("joint", "per_head")
-# how an epoch deals the rollout into minibatches: every env step on its own,
-# or stratified by time (`ppo.train.deal_strata`: one sort of num_envs keys,
-# where XLA:CPU's permutation of every step is 30 % of an arm_reach
-# iteration; benchmarks/results/choices.md)
-SHUFFLES = ("steps", "strata")
+SHUFFLES = ("steps", "strata")  # armjax.ppo.train.DEALS; measured in benchmarks/results/choices.md
 ACTIVATION_NAMES = ("tanh", "relu", "elu", "silu", "gelu")  # armjax.ppo.networks.ACTIVATIONS
 # the allowed values of each numeric setting (armjax.schema.check)
 LIMITS = {
@@ -58,6 +54,9 @@ class PPOConfig:
     # costs a reset of every env (a trained obstacle policy ends ~6% a step)
     max_reset_fraction: float = 1 / 8
     ratio: str = "joint"
+    # minibatches of env steps dealt at random ("steps"), or stratified by
+    # time ("strata": E / M envs at every step; one sort of num_envs keys an
+    # epoch instead of two of every step's, which XLA:CPU sorts slowly)
     shuffle: str = "steps"
     # float: the command line writes it as 3e5; one default, read by `train.py` too
     total_env_steps: float = 1.5e6
