@@ -7,7 +7,9 @@
   metrics stacked per iteration. The host loop (train.py, logging,
   checkpoints) calls this in chunks.
 * `train(key) -> (state, metrics)`: the whole run in one call, for
-  `jax.vmap` over seeds and for benchmarks.
+  benchmarks. Over seeds, vmap `iterate` over per-seed `init` states
+  (docs/cluster.md): a vmapped `init` of full-size networks can hang
+  XLA:CPU's two-thread pool in the orthogonal initializer's QR.
 """
 
 from __future__ import annotations
