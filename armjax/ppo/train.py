@@ -8,8 +8,8 @@
   checkpoints) calls this in chunks.
 * `train(key) -> (state, metrics)`: the whole run in one call, for
   benchmarks. Over seeds, vmap `iterate` over per-seed `init` states
-  (docs/cluster.md): a vmapped `init` of full-size networks can hang
-  XLA:CPU's two-thread pool in the orthogonal initializer's QR.
+  (docs/cluster.md): `jax.vmap(train)`, init and training in one program,
+  can hang XLA:CPU's two-thread pool in the orthogonal initializer's QR.
 """
 
 from __future__ import annotations
