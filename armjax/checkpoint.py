@@ -316,17 +316,22 @@ def _read_record(mngr: ocp.CheckpointManager, step: int) -> dict | None:
         raise CorruptCheckpoint(f"checksum file unreadable ({_one_line(e)})") from e
 
 
-def _load(mngr: ocp.CheckpointManager, step: int, template: Any) -> Any:
-    """Step `step` shaped like `template`, verified. Raises IncompatibleCheckpoint
-    (config problem) or CorruptCheckpoint (damage) whose message is the reason."""
-    record = _read_record(mngr, step)
+def _read_raw(mngr: ocp.CheckpointManager, step: int) -> dict:
+    """Step `step`'s arrays as saved; CorruptCheckpoint where Orbax cannot read them."""
     with _quiet():
         try:
-            raw = mngr.restore(step, args=ocp.args.StandardRestore())
+            return mngr.restore(step, args=ocp.args.StandardRestore())
         except Exception as e:  # noqa: BLE001 - anything Orbax raises on damaged files
             gc.collect()  # what the failed read left (event loops, futures) goes quietly now
             time.sleep(0.5)  # and the reads it cancelled report (to fd 2) while it is still silenced
             raise CorruptCheckpoint(f"unreadable ({_one_line(e)})") from e
+
+
+def _load(mngr: ocp.CheckpointManager, step: int, template: Any) -> Any:
+    """Step `step` shaped like `template`, verified. Raises IncompatibleCheckpoint
+    (config problem) or CorruptCheckpoint (damage) whose message is the reason."""
+    record = _read_record(mngr, step)
+    raw = _read_raw(mngr, step)
     want = _describe(serialization.to_state_dict(jax.device_get(template)))
     have = _describe(raw)
     problems = [f"{k}: missing" for k in want if k not in have]
@@ -353,6 +358,21 @@ def _load(mngr: ocp.CheckpointManager, step: int, template: Any) -> Any:
         more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
         raise CorruptCheckpoint(f"non-finite values (NaN/inf) in {', '.join(bad[:3])}{more}")
     return serialization.from_state_dict(template, raw)
+
+
+def damage(directory: Path, step: int) -> str | None:
+    """Why step `step` of a checkpoint directory does not read back intact
+    (unreadable, its checksum, NaN/inf), or None; no template needed, so a
+    resume can ask before it builds anything."""
+    with contextlib.closing(manager(directory)) as mngr:
+        try:
+            record, raw = _read_record(mngr, step), _read_raw(mngr, step)
+        except CorruptCheckpoint as e:
+            return str(e)
+    if record is not None and digest(raw) != record["sha256"]:
+        return "checksum mismatch"
+    bad = _non_finite(raw)
+    return f"non-finite values (NaN/inf) in {bad[0]}" if bad else None
 
 
 def restore(mngr: ocp.CheckpointManager, template: Any, step: int | None = None) -> Any:

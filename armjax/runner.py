@@ -17,6 +17,8 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import errno
+import hashlib
+import json
 import math
 import os
 import shutil
@@ -127,6 +129,10 @@ def prepare(cfg: TrainConfig) -> Training:
         s.chunk, s.total_iters, s.ckpt_every = schedule(cfg)
         done = checkpoint.steps(s.run_dir / "checkpoints")
         at = done[-1] if done else 0
+        if at >= s.total_iters and checkpoint.damage(s.run_dir / "checkpoints", at):
+            # finished, but its last checkpoint is damaged: resumed from the one
+            # before it (`restore` sets the damaged one aside, one line)
+            at = done[-2] if len(done) > 1 else 0
         if at >= s.total_iters:
             steps = cfg.ppo.total_env_steps
             raise Finished(f"{s.run_dir} has finished: {at} iterations of {steps:.4g} env steps. To train on, "
@@ -170,32 +176,90 @@ def _abandon(s: Training) -> None:
         s.lock.release()
 
 
+@dataclasses.dataclass(frozen=True)
+class Programs:
+    """What a start builds and compiles: kept for the next start of the same
+    programs in this process (a sweep's jobs, a notebook's runs, a resume),
+    which then traces and compiles nothing."""
+
+    env: Env
+    space: ActionSpace
+    trainer: Trainer
+    shapes: Any  # the training state's
+    init: Callable
+    iterate: Callable
+    evaluate: Future | None
+
+
+KEEP_PROGRAMS = 4  # the newest starts' programs this process keeps
+_kept: dict[str, Programs] = {}
+
+
+def program_key(cfg: TrainConfig, chunk: int) -> str:
+    """What the programs depend on: the settings `build` and the evaluation
+    read, the content of every file the task's settings name (an edited
+    URDF, a re-planned bank), the chunk and the devices; not the seed or the
+    run's name and place, which are inputs and outputs."""
+    d = to_dict(cfg)
+    parts = {k: d[k] for k in ("env", "safety", "action_space", "curriculum", "ppo", "devices", "eval_episodes")}
+    files = {v: hashlib.sha256(Path(v).read_bytes()).hexdigest() for v in _strings(d["env"]) if os.path.isfile(v)}
+    return json.dumps([parts, files, chunk, [str(x) for x in jax.devices()]], sort_keys=True, default=str)
+
+
+def _strings(tree: Any) -> list[str]:
+    if isinstance(tree, dict):
+        return [s for v in tree.values() for s in _strings(v)]
+    if isinstance(tree, (list, tuple)):
+        return [s for v in tree for s in _strings(v)]
+    return [tree] if isinstance(tree, str) else []
+
+
 def compile_programs(s: Training) -> None:
     """Builds the trainer and compiles its programs side by side, from the
     state's shapes alone: training here, init and then the final evaluation
     on a worker (on an accelerator the evaluation's compile may run on into
-    training, whose host cores are idle). `init_from` is checked first."""
+    training, whose host cores are idle). `init_from` is checked first.
+    Programs this process compiled for the same settings are used again."""
     cfg = s.cfg
     _enable_cache(cfg.compile_cache)
+    key, name = jax.random.PRNGKey(cfg.seed), program_key(cfg, s.chunk)
+    s.pool = ThreadPoolExecutor(1)
+    kept = _kept.pop(name, None)
+    if kept is None:
+        kept = _compile(s, cfg, key)
+    else:
+        s.env, s.space, s.trainer = kept.env, kept.space, kept.trainer
+        _check_warm(s, kept.shapes)
+        s.times["trace_s"] = s.times["compile_s"] = 0.0
+    _kept[name] = kept  # newest last
+    while len(_kept) > KEEP_PROGRAMS:
+        _kept.pop(next(iter(_kept)))
+    s.iterate, s.evaluate_program = kept.iterate, kept.evaluate
+    s.state = kept.init(key)
+
+
+def _check_warm(s: Training, shapes: Any) -> None:
+    if s.cfg.init_from and not s.resume:
+        s.warm = artifacts.warm_start(shapes, Path(s.cfg.init_from))
+
+
+def _compile(s: Training, cfg: TrainConfig, key: jax.Array) -> Programs:
     s.env, s.space, s.trainer = build(cfg)
-    key = jax.random.PRNGKey(cfg.seed)
     traced_init = jax.jit(s.trainer.init).trace(key)
     shapes = traced_init.out_info
-    if cfg.init_from and not s.resume:
-        s.warm = artifacts.warm_start(shapes, Path(cfg.init_from))
-    s.pool = ThreadPoolExecutor(1)
-    init = s.pool.submit(lambda: jax.block_until_ready(traced_init.lower().compile()(key)))
+    _check_warm(s, shapes)
+    init = s.pool.submit(lambda: traced_init.lower().compile())
     lower = lowerings(s.env, s.trainer, cfg, shapes, s.chunk)
-    if cfg.eval_episodes > 0:  # 0 skips the final evaluation (and its compile)
-        s.evaluate_program = s.pool.submit(lambda: lower["evaluate"]().compile())
+    # 0 episodes skips the final evaluation (and its compile)
+    evaluate = s.pool.submit(lambda: lower["evaluate"]().compile()) if cfg.eval_episodes > 0 else None
     t0 = time.perf_counter()
     lowered = lower["iterate"]()
     # tracing and lowering run in Python on every start; XLA's compile is
     # what a persistent-cache hit saves
     s.times["trace_s"] = time.perf_counter() - t0
-    s.iterate = lowered.compile()
+    iterate = lowered.compile()
     s.times["compile_s"] = time.perf_counter() - t0
-    s.state = init.result()
+    return Programs(s.env, s.space, s.trainer, shapes, init.result(), iterate, evaluate)
 
 
 def _enable_cache(path: str | None) -> None:

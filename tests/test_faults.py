@@ -189,11 +189,42 @@ def test_resume_applies_continuation_settings_and_rejects_others(copy, capsys):
     assert config.compose([f"resume={copy}", "ppo.hidden=[32,32]"]).ppo.hidden == (32, 32)
 
 
+def test_a_second_start_of_the_same_programs_compiles_nothing_and_trains_alike(base_run, tmp_path):
+    """This process compiled base_run's programs: a start with its settings
+    under another name and seed traces and compiles nothing, and the kept
+    programs leave nothing behind (the donated state, a seed's draws)."""
+    def final(run: Path):
+        with contextlib.closing(checkpoint.manager(run / "checkpoints")) as mngr:
+            return mngr.restore(ITERATIONS, args=checkpoint.ocp.args.StandardRestore())["params"]
+
+    other = _train(*SMALL, STEPS, "seed=1", f"runs_dir={tmp_path}", "run_name=seed1")
+    again = _train(*SMALL, STEPS, f"runs_dir={tmp_path}", "run_name=again")  # base_run's seed
+    assert other["compile_s"] == again["compile_s"] == other["trace_s"] == 0.0
+    same = jax.tree.map(np.array_equal, final(base_run), final(tmp_path / "again"))
+    assert all(jax.tree.leaves(same))
+    assert not all(jax.tree.leaves(jax.tree.map(np.array_equal, final(base_run), final(tmp_path / "seed1"))))
+
+
 def test_resuming_a_finished_run_says_so_and_changes_nothing(copy):
     before = (copy / "summary.json").read_text()
     with pytest.raises(runner.Finished, match="has finished.*total_env_steps=<more than"):
         _train(f"resume={copy}")
     assert (copy / "summary.json").read_text() == before
+
+
+def test_a_finished_run_whose_last_checkpoint_is_damaged_trains_its_last_chunk_again(copy, capsys):
+    """Finished counts intact checkpoints, not complete ones: resumed, the
+    run trains from the one before the damaged last, and is finished after."""
+    data = _largest_data_file(copy / "checkpoints" / str(ITERATIONS))
+    data.write_bytes(b"\0" * data.stat().st_size)
+    _train(f"resume={copy}")
+    err = capsys.readouterr().err
+    assert f"damaged {ITERATIONS}.damaged kept beside the others; training again from iteration {ITERATIONS - 2}" in err
+    assert checkpoint.steps(copy / "checkpoints") == [ITERATIONS - 4, ITERATIONS - 2, ITERATIONS]
+    assert [r["iteration"] for r in _rows(copy)] == list(range(1, ITERATIONS + 1))
+    assert checkpoint.damage(copy / "checkpoints", ITERATIONS) is None
+    with pytest.raises(runner.Finished):
+        _train(f"resume={copy}")
 
 
 def test_resume_before_the_first_checkpoint_cuts_the_logs_back(copy):
