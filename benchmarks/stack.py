@@ -3,6 +3,7 @@
     python benchmarks/stack.py                                  # seeds 0 1, all cores
     python benchmarks/stack.py --seeds 0 --workers 2
     python benchmarks/stack.py --scenes 64 --episodes 20 -- ppo.total_env_steps=2e5   # a smoke run
+    python benchmarks/stack.py --seeds 0 --robot panda          # another arm: its bank, policy and run
 
 The three shipped commands, each in a fresh process and timed from outside:
 
@@ -37,16 +38,20 @@ TASK, TRACK = "arm_reach_obstacles_workspace", "arm_track_workspace"
 GOALS = {"success": 0.95, "collision": 0.01, "wall_s": {"cpu": 3600.0, "gpu": 600.0}}
 
 
+def _arm(args: argparse.Namespace) -> list[str]:
+    return [f"robot={args.robot}"] if args.robot else []
+
+
 def run_seed(seed: int, bank: Path, bank_s: float, runs_dir: Path, args: argparse.Namespace) -> dict:
     name = f"{TRACK}-seed{seed}"
     train_s, _ = run_timed([sys.executable, "train.py", f"env={TRACK}", f"env.track.bank={bank}", f"seed={seed}",
                             f"runs_dir={runs_dir}", f"run_name={name}", "progress=false", "compile_cache=null",
-                            *args.overrides], args.timeout, ROOT)
+                            *_arm(args), *args.overrides], args.timeout, ROOT)
     summary = json.loads((runs_dir / name / "summary.json").read_text())
     out = runs_dir / f"{name}-run.json"
     run_s, _ = run_timed([sys.executable, "-m", "armjax", "plan", "run", str(runs_dir / name), "--json", str(out),
                           f"env={TASK}", "planning.timing.acceleration=4", f"planning.workers={args.workers}",
-                          f"planning.episodes={args.episodes}"], args.timeout, ROOT)
+                          f"planning.episodes={args.episodes}", *_arm(args)], args.timeout, ROOT)
     stack = json.loads(out.read_text())
     tracking = stack["tracking"]
     return {
@@ -68,6 +73,7 @@ def main() -> None:
     p.add_argument("--runs-dir", type=Path, default=None, help="where the bank and runs go (default: a temporary folder)")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds per command")
     p.add_argument("--tag", default=None, help="suffix of the results file (default: machine)")
+    p.add_argument("--robot", default=None, help="the arm (robot=) of the bank, the training and the held-out run")
     p.add_argument("overrides", nargs="*", help="extra train.py overrides, after `--`")
     args = p.parse_args()
 
@@ -76,7 +82,8 @@ def main() -> None:
         runs_dir.mkdir(parents=True, exist_ok=True)
         bank = runs_dir / f"{TRACK}.npz"
         bank_s, _ = run_timed([sys.executable, "-m", "armjax", "plan", "bank", "-o", str(bank), f"env={TASK}",
-                               f"planning.scenes={args.scenes}", f"planning.workers={args.workers}"], args.timeout, ROOT)
+                               f"planning.scenes={args.scenes}", f"planning.workers={args.workers}", *_arm(args)],
+                              args.timeout, ROOT)
         rows = []
         for seed in args.seeds:
             rows.append(run_seed(seed, bank, bank_s, runs_dir, args))
