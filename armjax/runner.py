@@ -225,6 +225,8 @@ def compile_programs(s: Training) -> None:
     key, name = jax.random.PRNGKey(cfg.seed), program_key(cfg, s.chunk)
     s.pool = ThreadPoolExecutor(1)
     kept = _kept.pop(name, None)
+    if kept is not None and kept.evaluate is not None and kept.evaluate.cancelled():
+        kept = None  # its start stopped before the evaluation compiled (the pool cancels what is queued)
     if kept is None:
         kept = _compile(s, cfg, key)
     else:

@@ -205,6 +205,24 @@ def test_a_second_start_of_the_same_programs_compiles_nothing_and_trains_alike(b
     assert not all(jax.tree.leaves(jax.tree.map(np.array_equal, final(base_run), final(tmp_path / "seed1"))))
 
 
+def test_kept_programs_whose_evaluation_was_cancelled_are_compiled_again(tmp_path):
+    """A start stopped before its evaluation compiled leaves that compile
+    cancelled in the programs it kept: the next start compiles anew."""
+    from concurrent.futures import Future
+
+    cfg = config.compose([*SMALL[:-2], "eval_episodes=4", "progress=false", STEPS, f"runs_dir={tmp_path}"])
+    s = runner.prepare(cfg)
+    cancelled = Future()
+    cancelled.cancel()
+    runner._kept[runner.program_key(cfg, s.chunk)] = runner.Programs(None, None, None, None, None, None, cancelled)
+    try:
+        runner.compile_programs(s)
+        assert s.times["compile_s"] > 0 and s.evaluate_program.result() is not None
+    finally:
+        s.pool.shutdown()
+        s.lock.release()
+
+
 def test_resuming_a_finished_run_says_so_and_changes_nothing(copy):
     before = (copy / "summary.json").read_text()
     with pytest.raises(runner.Finished, match="has finished.*total_env_steps=<more than"):

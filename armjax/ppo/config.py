@@ -5,7 +5,8 @@ success on a 2-core CPU, where the PPO update, not the physics, sets the
 pace: 1024 envs × 16-step rollouts, 4 epochs × 8 minibatches, separate
 64-64 tanh trunks; its preset adds `shuffle: strata`, which the other
 presets take once their figures are measured with it. Experiment presets
-(`armjax/configs/experiment`) change what a task needs. Pure Python, so the command line reads it before JAX loads.
+(`armjax/configs/experiment`) change what a task needs. Pure Python, so the
+command line reads it before JAX loads.
 """
 
 from __future__ import annotations
