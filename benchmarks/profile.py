@@ -250,6 +250,11 @@ def after_rollout_parts(trainer) -> dict[str, Callable]:
     return {"gae": gae, "stats": stats}
 
 
+def other_shuffle(name: str) -> str:
+    """The `ppo.shuffle` that is not `name`: the profile times it beside."""
+    return next(other for other in DEALS if other != name)
+
+
 def update_parts(trainer, space) -> dict[str, Callable]:
     """The update as the trainer's (epochs of dealing the rollout into
     minibatches and a scan over them), and its parts: one epoch's minibatches
@@ -259,7 +264,7 @@ def update_parts(trainer, space) -> dict[str, Callable]:
     steps = c.num_epochs * c.num_minibatches
     lr = optax.linear_schedule(c.learning_rate, 0.0, c.num_iterations * steps) if c.anneal_lr else c.learning_rate
     optimizer = optax.chain(optax.clip_by_global_norm(c.max_grad_norm), optax.adam(lr, eps=1e-5))
-    deal, other = DEALS[c.shuffle], DEALS[next(name for name in DEALS if name != c.shuffle)]
+    deal, other = DEALS[c.shuffle], DEALS[other_shuffle(c.shuffle)]
 
     def lean(batch):  # what the loss reads
         return (batch[0]._replace(metrics={}), *batch[1:])
@@ -368,8 +373,8 @@ def iteration_rows(trainer, physics: str, ms: dict, compile_s: dict, iteration_m
     ]
     total = ms["rollout"] + ms["gae"] + ms["update"] + ms["stats"]
     parts.append(("sum of parts (rollout + GAE + update + statistics)", total, 1, None))
-    other = next(name for name in DEALS if name != c.shuffle)
-    parts.append((f"alternative: shuffle={other}'s deal ({e}x)", ms["alternative"], e, "alternative"))
+    parts.append((f"alternative: shuffle={other_shuffle(c.shuffle)}'s deal ({e}x)", ms["alternative"], e,
+                  "alternative"))
     return [{"table": "iteration", "part": name, "ms_per_iteration": v, "share": v / iteration_ms,
              "ms_per_call": v / calls, "compile_s": compile_s.get(timed)} for name, v, calls, timed in parts]
 
