@@ -72,7 +72,8 @@ def write_robot_report(run_dir: Path, env: Env) -> str | None:
     c = env.config
     if getattr(c, "robot", None) is None:
         return None
-    checked = robots.acm(c.robot, env.model)
+    # the ACM the env was built with, read again only where self-collision is off
+    checked = getattr(getattr(env, "self_collision", None), "acm", None) or robots.acm(c.robot, env.model)
     text = robots.report(c.robot, env.model, checked, tuple(env.velocity_limits))
     rundir.write_atomic(Path(run_dir) / ROBOT_REPORT, text + "\n")
     return text

@@ -347,6 +347,13 @@ def _load(mngr: ocp.CheckpointManager, step: int, template: Any) -> Any:
             f"checkpoint step {step} in {mngr.directory} does not match this config "
             f"({len(problems)} differences): " + "; ".join(problems[:5])
         )
+    _check_intact(raw, record, step)
+    return serialization.from_state_dict(template, raw)
+
+
+def _check_intact(raw: dict, record: dict | None, step: int) -> None:
+    """CorruptCheckpoint where the arrays read back are not those saved (the
+    checksum file's record) or hold NaN/inf."""
     if record is not None:
         if record.get("step") != step:
             raise CorruptCheckpoint(f"checksum file is for step {record.get('step')}")
@@ -357,7 +364,6 @@ def _load(mngr: ocp.CheckpointManager, step: int, template: Any) -> Any:
     if bad:
         more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
         raise CorruptCheckpoint(f"non-finite values (NaN/inf) in {', '.join(bad[:3])}{more}")
-    return serialization.from_state_dict(template, raw)
 
 
 def damage(directory: Path, step: int) -> str | None:
@@ -366,13 +372,11 @@ def damage(directory: Path, step: int) -> str | None:
     resume can ask before it builds anything."""
     with contextlib.closing(manager(directory)) as mngr:
         try:
-            record, raw = _read_record(mngr, step), _read_raw(mngr, step)
+            record = _read_record(mngr, step)
+            _check_intact(_read_raw(mngr, step), record, step)
         except CorruptCheckpoint as e:
             return str(e)
-    if record is not None and digest(raw) != record["sha256"]:
-        return "checksum mismatch"
-    bad = _non_finite(raw)
-    return f"non-finite values (NaN/inf) in {bad[0]}" if bad else None
+    return None
 
 
 def restore(mngr: ocp.CheckpointManager, template: Any, step: int | None = None) -> Any:

@@ -202,16 +202,9 @@ def program_key(cfg: TrainConfig, chunk: int) -> str:
     run's name and place, which are inputs and outputs."""
     d = to_dict(cfg)
     parts = {k: d[k] for k in ("env", "safety", "action_space", "curriculum", "ppo", "devices", "eval_episodes")}
-    files = {v: hashlib.sha256(Path(v).read_bytes()).hexdigest() for v in _strings(d["env"]) if os.path.isfile(v)}
+    files = {v: hashlib.sha256(Path(v).read_bytes()).hexdigest() for v in jax.tree.leaves(d["env"])
+             if isinstance(v, str) and os.path.isfile(v)}
     return json.dumps([parts, files, chunk, [str(x) for x in jax.devices()]], sort_keys=True, default=str)
-
-
-def _strings(tree: Any) -> list[str]:
-    if isinstance(tree, dict):
-        return [s for v in tree.values() for s in _strings(v)]
-    if isinstance(tree, (list, tuple)):
-        return [s for v in tree for s in _strings(v)]
-    return [tree] if isinstance(tree, str) else []
 
 
 def compile_programs(s: Training) -> None:

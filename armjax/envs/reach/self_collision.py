@@ -38,8 +38,8 @@ class SelfCollision:
     def __init__(self, config: ReachConfig, model: mujoco.MjModel, chain: kinematics.Chain):
         c = self.config = config.self_collision
         self.chain = chain
-        acm = robots.acm(config.robot, model) if c.acm is None else arm_self.acm_for(c.acm, model)
-        self.pairs = acm.pairs
+        self.acm = robots.acm(config.robot, model) if c.acm is None else arm_self.acm_for(c.acm, model)
+        self.pairs = self.acm.pairs
         self.scale, self.fade = config.clearance_obs_scale, config.proximity_fade
         self.terms_on = ("self_proximity",) if config.reward_scales.get("self_proximity") else ()
         self.guard = self._hold if c.guard is not None else let_through
@@ -83,6 +83,7 @@ class SelfCollision:
 class NoSelfCollision:
     """Self-collision off: the links never collide, nothing is held."""
 
+    acm = None
     pairs: tuple[tuple[int, int], ...] = ()
     terms_on: tuple[str, ...] = ()
     guard = staticmethod(let_through)
