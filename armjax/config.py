@@ -98,6 +98,9 @@ class TrainConfig:
     # JAX's persistent compilation cache (null: off); $ARMJAX_COMPILE_CACHE
     # moves it (composing resolves the variable)
     compile_cache: str | None = '${oc.env:ARMJAX_COMPILE_CACHE,"~/.cache/armjax/jax"}'
+    # the traced programs kept beside the compile cache, so that a second
+    # start traces nothing (false: traced on every start, the same programs)
+    keep_traces: bool = True
     progress: bool = True
     # data-parallel over devices: 'all' (every device of every process) or a
     # count; ppo.num_envs is the whole run's, split evenly over the devices
@@ -286,7 +289,7 @@ def compose(overrides: list[str] | None = None) -> TrainConfig:
 # what a continuation may change: how long it trains, how it reports, where it
 # runs (and distributed.*, which describe this launch)
 RESUME_KEYS = ("ppo.total_env_steps", "eval_episodes", "eval_seed", "checkpoint_every", "progress", "video",
-               "compile_cache", "devices")
+               "compile_cache", "keep_traces", "devices")
 
 
 # a group choice on resume names the run's own preset where it is recorded

@@ -193,8 +193,12 @@ def jit_evaluation(env: Env, trainer: Trainer, episodes: int) -> Callable[..., d
     second, so on a CPU it is compiled by XLA's elemental emitters: ~40 %
     faster to compile than the default fusion emitters, the same outcomes
     (distances and returns differ in their last bits; benchmarks/results/choices.md)."""
-    options = {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else None
-    return jax.jit(evaluation(env, trainer, episodes), compiler_options=options)
+    return jax.jit(evaluation(env, trainer, episodes), compiler_options=evaluation_options())
+
+
+def evaluation_options() -> dict | None:
+    """XLA's options for the evaluation's compile on this backend (`jit_evaluation`)."""
+    return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else None
 
 
 def evaluate(

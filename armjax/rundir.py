@@ -197,12 +197,12 @@ def claim(runs_dir: Path, name: str, fixed: bool) -> tuple[Path, bool]:
     raise FileExistsError(f"{runs_dir}: no free run name {name}-<n>; give run_name=")
 
 
-def write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str | bytes) -> None:
     """`path` replaced by `text` whole: written beside it, synced, renamed over it."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        with with_filename(path), open(tmp, "w") as f:
+        with with_filename(path), open(tmp, "wb" if isinstance(text, bytes) else "w") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())

@@ -31,14 +31,15 @@ from pathlib import Path
 from typing import Any, Callable
 
 import jax
+import mujoco
 import numpy as np
 from jax.experimental import multihost_utils
 
 from armjax import artifacts, checkpoint, parallel, rundir
-from armjax.compile_cache import enable_compile_cache
+from armjax.compile_cache import enable_compile_cache, trace
 from armjax.config import TrainConfig, build, to_dict
 from armjax.envs.base import Env
-from armjax.evaluate import evaluate, jit_evaluation
+from armjax.evaluate import evaluate, evaluation, evaluation_options, jit_evaluation
 from armjax.ppo import Trainer, TrainState
 from armjax.render import render_policy_video
 from armjax.spaces.base import ActionSpace
@@ -221,7 +222,7 @@ def compile_programs(s: Training) -> None:
     if kept is not None and kept.evaluate is not None and kept.evaluate.cancelled():
         kept = None  # its start stopped before the evaluation compiled (the pool cancels what is queued)
     if kept is None:
-        kept = _compile(s, cfg, key)
+        kept = _compile(s, cfg, key, name)
     else:
         s.env, s.space, s.trainer = kept.env, kept.space, kept.trainer
         _check_warm(s, kept.shapes)
@@ -238,19 +239,19 @@ def _check_warm(s: Training, shapes: Any) -> None:
         s.warm = artifacts.warm_start(shapes, Path(s.cfg.init_from))
 
 
-def _compile(s: Training, cfg: TrainConfig, key: jax.Array) -> Programs:
+def _compile(s: Training, cfg: TrainConfig, key: jax.Array, program: str) -> Programs:
     s.env, s.space, s.trainer = build(cfg)
-    traced_init = jax.jit(s.trainer.init).trace(key)
-    shapes = traced_init.out_info
+    t0 = time.perf_counter()
+    store = trace_store(cfg, s.chunk, s.env, s.space, program=program)
+    lower_init, shapes = trace_init(s.trainer, key, store)
     _check_warm(s, shapes)
-    init = s.pool.submit(lambda: traced_init.lower().compile())
-    lower = lowerings(s.env, s.trainer, cfg, shapes, s.chunk)
+    init = s.pool.submit(lambda: lower_init().compile())
+    lower = lowerings(s.env, s.trainer, cfg, shapes, s.chunk, store)
     # 0 episodes skips the final evaluation (and its compile)
     evaluate = s.pool.submit(lambda: lower["evaluate"]().compile()) if cfg.eval_episodes > 0 else None
-    t0 = time.perf_counter()
     lowered = lower["iterate"]()
-    # tracing and lowering run in Python on every start; XLA's compile is
-    # what a persistent-cache hit saves
+    # tracing and lowering run in Python on every start without a kept
+    # trace; XLA's compile is what a persistent-cache hit saves
     s.times["trace_s"] = time.perf_counter() - t0
     iterate = lowered.compile()
     s.times["compile_s"] = time.perf_counter() - t0
@@ -269,15 +270,58 @@ def _enable_cache(path: str | None) -> None:
               "(compile_cache=<folder> chooses one)", file=sys.stderr)
 
 
-def lowerings(env: Env, trainer: Trainer, cfg: TrainConfig, shapes: Any, chunk: int) -> dict[str, Callable[[], Any]]:
+def trace_store(cfg: TrainConfig, chunk: int, env: Env, space: ActionSpace,
+                folder: str | None | bool = True, program: str | None = None) -> dict | None:
+    """How a start's programs are traced: `compile_cache.trace`'s `folder`
+    and `key` (`folder=None`: exported, nothing kept; True: the run's
+    compile cache where `keep_traces`; `program`: `program_key`'s, where
+    already computed), or None where they cannot be exported and are traced by
+    `jax.jit` on every start: a backend that calls the host, several devices
+    or processes (the exported programs are laid out on one), or a task or
+    action space of a user's own code, which the key does not cover."""
+    if (env.physics.host_calls or jax.process_count() > 1 or len(parallel.select_devices(cfg.devices)) > 1
+            or not all(type(x).__module__.startswith("armjax.") for x in (env, env.physics, space))):
+        return None
+    if folder is True:
+        folder = cfg.compile_cache if cfg.keep_traces else None
+    return {"folder": folder, "key": (program or program_key(cfg, chunk)) + _model_key(env)}
+
+
+def _model_key(env: Env) -> str:
+    """The model the env was built from (its MJB bytes: the scene, the arm and
+    every file they include) and the self-collision pairs it checks."""
+    buffer = np.empty(mujoco.mj_sizeModel(env.model), np.uint8)
+    mujoco.mj_saveModel(env.model, None, buffer)
+    pairs = getattr(env.self_collision, "pairs", None)
+    return hashlib.sha256(buffer.tobytes() + repr(pairs).encode()).hexdigest()
+
+
+def trace_init(trainer: Trainer, key: jax.Array, store: dict | None) -> tuple[Callable[[], Any], Any]:
+    """(a call that lowers `init`, the training state's shapes)."""
+    if store is None:
+        traced = jax.jit(trainer.init).trace(key)
+        return traced.lower, traced.out_info
+    exported = trace(trainer.init, (key,), name="init", **store)
+    return lambda: exported, exported.out_shapes()
+
+
+def lowerings(env: Env, trainer: Trainer, cfg: TrainConfig, shapes: Any, chunk: int,
+              store: dict | None) -> dict[str, Callable[[], Any]]:
     """`{"evaluate", "iterate"}`: each program a start compiles besides
-    `init`, as a call that traces and lowers it from the state's `shapes`."""
+    `init`, as a call that traces and lowers it from the state's `shapes`
+    (`store`: `trace_store`'s); what it returns has `.compile()`."""
     # the evaluation runs on one device, from host copies of the (replicated) policy
     policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
-    evaluate = jit_evaluation(env, trainer, cfg.eval_episodes)
-    iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0)
-    return {"evaluate": lambda: evaluate.lower(*policy, _eval_key(cfg)),
-            "iterate": lambda: iterate.lower(shapes, chunk)}
+    if store is None:
+        evaluate = jit_evaluation(env, trainer, cfg.eval_episodes)
+        iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0)
+        return {"evaluate": lambda: evaluate.lower(*policy, _eval_key(cfg)),
+                "iterate": lambda: iterate.lower(shapes, chunk)}
+    run = evaluation(env, trainer, cfg.eval_episodes)
+    return {"evaluate": lambda: trace(run, (*policy, _eval_key(cfg)), name="evaluate",
+                                      compiler_options=evaluation_options(), **store),
+            "iterate": lambda: trace(lambda state: trainer.iterate(state, chunk), (shapes,), name="iterate",
+                                     donate=True, **store)}
 
 
 def _eval_key(cfg: TrainConfig) -> jax.Array:

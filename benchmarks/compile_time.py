@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 
 from armjax.config import build, compose
-from armjax.runner import lowerings, schedule
+from armjax.runner import lowerings, schedule, trace_init, trace_store
 from benchmarks.common import print_table, write_results
 from benchmarks.env_throughput import rollout_fn
 
@@ -58,11 +58,13 @@ def timed(lower: Callable[[], Any], repeats: int) -> dict[str, float]:
 def program_rows(overrides: list[str], repeats: int) -> list[dict]:
     cfg = compose(overrides)
     cfg = dataclasses.replace(cfg, eval_episodes=cfg.eval_episodes or 1000)  # 0 would skip the evaluation's compile
-    env, _, trainer = build(cfg)
+    env, space, trainer = build(cfg)
     key = jax.random.PRNGKey(0)
-    shapes = jax.jit(trainer.init).trace(key).out_info
-    programs = {"init": lambda: jax.jit(trainer.init).lower(key),
-                **lowerings(env, trainer, cfg, shapes, schedule(cfg)[0])}
+    chunk = schedule(cfg)[0]
+    store = trace_store(cfg, chunk, env, space, folder=None)  # traced as train.py traces them, nothing kept
+    shapes = trace_init(trainer, key, store)[1]
+    programs = {"init": lambda: trace_init(trainer, key, store)[0](),
+                **lowerings(env, trainer, cfg, shapes, chunk, store)}
     return [{"table": "programs", "part": name, **timed(lower, repeats)} for name, lower in programs.items()]
 
 

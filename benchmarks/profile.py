@@ -62,7 +62,7 @@ from armjax.envs.base import vector_step
 from armjax.ppo import losses
 from armjax.ppo.networks import ActorCritic
 from armjax.ppo.train import DEALS, Transition, episode_summary, values_where
-from armjax.runner import Guard, _rows, lowerings, schedule
+from armjax.runner import Guard, _rows, lowerings, schedule, trace_init, trace_store
 from benchmarks.common import RESULTS_DIR, machine, machine_tag, print_table, run_timed, write_results
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -117,14 +117,15 @@ def whole_rows(task: str, overrides: list[str], starts: list[str], timeout: floa
 
 
 # ---------------------------------------------------------------- compile per program
-def compile_rows(cfg, env, trainer, chunk: int) -> tuple[list[dict], dict[str, Any], Any]:
+def compile_rows(cfg, env, space, trainer, chunk: int) -> tuple[list[dict], dict[str, Any], Any]:
     """(rows, compiled programs, the initial state): each program of a start
     traced and lowered, then compiled by XLA, one after another."""
     key = jax.random.PRNGKey(cfg.seed)
     t0 = time.perf_counter()
-    traced_init = jax.jit(trainer.init).trace(key)
+    store = trace_store(cfg, chunk, env, space, folder=None)  # traced as train.py traces them, nothing kept
+    lower_init, shapes = trace_init(trainer, key, store)
     init_trace = time.perf_counter() - t0
-    programs = {"init": traced_init.lower, **lowerings(env, trainer, cfg, traced_init.out_info, chunk)}
+    programs = {"init": lower_init, **lowerings(env, trainer, cfg, shapes, chunk, store)}
     if cfg.eval_episodes == 0:
         programs.pop("evaluate")
     rows, compiled = [], {}
@@ -535,7 +536,7 @@ def main() -> None:
     env, space, trainer = build(cfg)
     build_row = {"table": "compile", "program": "compose and build (Python)", "trace_lower_s": time.perf_counter() - t0}
     chunk, _, ckpt_every = schedule(cfg)
-    compiles, programs, state = compile_rows(cfg, env, trainer, chunk)
+    compiles, programs, state = compile_rows(cfg, env, space, trainer, chunk)
     state, metrics, it = iterate_chunks(programs["iterate"], state, chunk, args.warm_chunks, args.repeats)
     device = []
     if args.trace:

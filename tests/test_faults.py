@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 import yaml
 
-from armjax import artifacts, checkpoint, config, rundir, runner
+from armjax import artifacts, checkpoint, compile_cache, config, rundir, runner
 from armjax.cli import train as train_cli
 from armjax.envs import migrate
 
@@ -205,6 +205,38 @@ def test_a_second_start_of_the_same_programs_compiles_nothing_and_trains_alike(b
     assert not all(jax.tree.leaves(jax.tree.map(np.array_equal, final(base_run), final(tmp_path / "seed1"))))
 
 
+def test_a_start_in_a_fresh_process_loads_the_traced_programs_and_trains_alike(base_run, tmp_path, monkeypatch):
+    """The programs a start traced are kept beside the compile cache: a start
+    of the same settings that keeps no programs (a new process) loads them,
+    tracing nothing, and trains bit for bit as the start that traced them."""
+    def final(run: Path):
+        with contextlib.closing(checkpoint.manager(run / "checkpoints")) as mngr:
+            return mngr.restore(ITERATIONS, args=checkpoint.ocp.args.StandardRestore())["params"]
+
+    monkeypatch.setattr(runner, "_kept", {})  # as in a new process
+    monkeypatch.setattr(compile_cache.export, "export", None)  # a trace would call it
+    loaded = _train(*SMALL, STEPS, f"runs_dir={tmp_path}", "run_name=loaded")
+    assert loaded["compile_s"] > 0
+    assert all(jax.tree.leaves(jax.tree.map(np.array_equal, final(base_run), final(tmp_path / "loaded"))))
+
+
+def test_which_starts_keep_their_traces(tmp_path):
+    """The compile cache's folder by default; none with keep_traces=false
+    (exported all the same: the same programs); not exported at all where
+    the physics calls the host or the task is a user's own class."""
+    def store(*overrides, env_class=None):
+        cfg = config.compose([*SMALL, f"compile_cache={tmp_path}", *overrides])
+        env, space, _ = config.build(cfg)
+        if env_class is not None:
+            env.__class__ = type("Mine", (type(env),), {"__module__": "my_tasks"})
+        return runner.trace_store(cfg, 2, env, space)
+
+    assert store()["folder"] == str(tmp_path) and store()["key"] == store()["key"]
+    assert store("keep_traces=false")["folder"] is None
+    assert store("ppo.hidden=[16,16]")["key"] != store()["key"]
+    assert store("physics=mujoco") is None and store(env_class=True) is None
+
+
 def test_kept_programs_whose_evaluation_was_cancelled_are_compiled_again(tmp_path):
     """A start stopped before its evaluation compiled leaves that compile
     cancelled in the programs it kept: the next start compiles anew."""
@@ -333,6 +365,14 @@ def test_an_incompatible_init_from_fails_before_compiling_and_leaves_nothing(bas
         return real_jit(fn, *a, **k)
 
     monkeypatch.setattr(runner.jax, "jit", no_compile)
+    real_trace = runner.trace
+
+    def no_trace(fn, args, *, name, **options):  # the exported path (compile_cache.trace)
+        if name == "iterate":
+            raise AssertionError("the training program was traced before init_from was checked")
+        return real_trace(fn, args, name=name, **options)
+
+    monkeypatch.setattr(runner, "trace", no_trace)
     with pytest.raises(ValueError, match=r"init_from=.*parameter .* has shape \(32,\) there and \(16,\) here"):
         _train(*SMALL[:4], "ppo.hidden=[16,16]", *SMALL[5:], f"runs_dir={tmp_path}", "run_name=b",
                f"init_from={base_run}")

@@ -23,6 +23,9 @@ class Physics(Protocol):
     name: str
     model: mujoco.MjModel
     n_substeps: int
+    # steps by calling back into the host (MuJoCo C): its programs hold a
+    # pointer to this process's Python and cannot be exported and stored
+    host_calls: bool
 
     def step(
         self,

@@ -522,6 +522,7 @@ class ChainPhysics:
     """Physics backend `chain`: the arm's smooth dynamics written out in JAX."""
 
     name = "chain"
+    host_calls = False
 
     def __init__(self, model: mujoco.MjModel, n_substeps: int, *, dtype: jax.typing.DTypeLike = jnp.float32):
         reason = supports(model)

@@ -27,6 +27,7 @@ class MjxPhysics:
     """Physics backend `mjx`: the same model compiled into the JAX program."""
 
     name = "mjx"
+    host_calls = False
 
     def __init__(self, model: mujoco.MjModel, n_substeps: int):
         self.model = model

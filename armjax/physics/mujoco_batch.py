@@ -28,6 +28,7 @@ class MujocoBatchPhysics:
     """Physics backend `mujoco`: MuJoCo C batch through a host callback."""
 
     name = "mujoco"
+    host_calls = True
 
     def __init__(self, model: mujoco.MjModel, n_substeps: int, nthread: int = 0):
         self.model = model
