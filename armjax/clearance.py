@@ -6,7 +6,7 @@ ends and their distances to the table, the obstacles and each other. In
 NumPy that is a few dozen calls of ~1-3 us each, whatever the arrays' size;
 compiled, the whole measurement costs about as much as one of those calls.
 
-Two kernels, over a batch of configurations:
+Kernels, over a batch of configurations:
 
 * `chain_points`: forward kinematics of `kinematics.NumpyChain`'s constants
   (each hinge one 4×4 transform linear in sin θ and cos θ) to the capsules'
@@ -15,7 +15,12 @@ Two kernels, over a batch of configurations:
   axis), their distance minus the pair's summed radius, by the clamped steps
   of `geometry.segment_segment_distance` (s from the unconstrained solution,
   t for it, s again for the clamped t);
-* `arm_margins`: the safety checker's three margins from both.
+* `arm_margins`: the safety checker's three margins from both;
+* `command_clear`: the safety checker's common case in one call: whether a
+  command passes every rule untouched (all finite, inside every joint
+  interval, every margin of the whole step above its threshold);
+* `space_ladder`: its rules 5-6 where the whole step breaks one: the
+  ladder of shorter steps measured and the first that keeps them chosen.
 
 Numba is imported and the kernels compiled on first use (cached on disk
 next to this file where it is writable), so `import armjax` and training
@@ -121,7 +126,82 @@ def _kernels() -> Any:
                 own = min(own, gaps[c, g])
             out[c, 0], out[c, 1], out[c, 2] = box, world, own
 
-    return chain_points, segment_gaps, arm_margins
+    @njit
+    def command_clear(qpos, qvel, prev, x, mid, half, dt, thresholds, chain, box_low, box_high, table_index,
+                      table_offset, obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, split, margins):
+        # 2: a value is not finite or a joint-interval rule breaks; else the
+        # whole step's margins into margins (1, 3), then 1 if one is under its
+        # threshold (or NaN), 0 if none: the command passes untouched
+        nu = x.shape[0]
+        for a in range(nu):
+            if not (np.isfinite(qpos[a]) and np.isfinite(qvel[a]) and np.isfinite(prev[a]) and np.isfinite(x[a])):
+                return 2
+            centres = (mid[a], prev[a], qpos[a], qpos[a] + qvel[a] * dt)
+            for r in range(4):
+                if abs(x[a] - centres[r]) > half[r, a]:
+                    return 2
+        angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot = chain
+        q = np.empty((1, nu))
+        q[0, :] = x
+        points = np.empty((1, point_slot.shape[0], 3))
+        chain_points(q, angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot, points)
+        gaps = np.empty((1, pair_i.shape[0]))
+        segment_gaps(points, (point_slot.shape[0] - 1) // 2, obstacle_start, obstacle_dir, pair_i, pair_j,
+                     pair_radius, gaps)
+        arm_margins(points, box_low, box_high, table_index, table_offset, gaps, split, margins)
+        for r in range(3):
+            if not margins[0, r] >= thresholds[r]:
+                return 1
+        return 0
+
+    @njit
+    def space_ladder(prev, x, fractions, holds, thresholds, chain, box_low, box_high, table_index, table_offset,
+                     obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, split, whole, target, fired):
+        # the safety checker's rules 5-6 over the ladder of shorter steps, as
+        # `safety._candidates`, `_keeps` and `_select` write them for NumPy and JAX
+        k, nu = fractions.shape[0], x.shape[0]
+        cands = np.empty((k, nu))
+        for i in range(k):
+            f = fractions[i]
+            for a in range(nu):
+                cands[i, a] = x[a] if f == 1.0 else prev[a] if f == 0.0 else prev[a] + f * (x[a] - prev[a])
+        angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot = chain
+        points = np.empty((k - 1, point_slot.shape[0], 3))
+        chain_points(cands[1:], angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot,
+                     points)
+        gaps = np.empty((k - 1, pair_i.shape[0]))
+        segment_gaps(points, (point_slot.shape[0] - 1) // 2, obstacle_start, obstacle_dir, pair_i, pair_j,
+                     pair_radius, gaps)
+        m = np.empty((k, 3))
+        m[0, :] = whole[0]
+        arm_margins(points, box_low, box_high, table_index, table_offset, gaps, split, m[1:])
+        so_far = np.ones(k, np.bool_)
+        cur = 0
+        for r in range(holds.shape[0]):
+            for i in range(k):
+                # a candidate keeps the rule at its threshold or no closer than the previous target; that one always
+                so_far[i] = so_far[i] and (m[i, r] >= thresholds[r] or m[i, r] >= m[k - 1, r] or i == k - 1)
+            ok_cur = m[cur, r] >= thresholds[r] or m[cur, r] >= m[k - 1, r] or cur == k - 1
+            fired[r] = not ok_cur
+            if not ok_cur:
+                nxt = 0  # argmax of an all-false mask
+                if holds[r]:
+                    nxt = k - 1
+                else:
+                    for i in range(cur + 1, k):
+                        if so_far[i]:
+                            nxt = i
+                            break
+                cur = nxt
+        target[:] = cands[cur]
+
+    return chain_points, segment_gaps, arm_margins, command_clear, space_ladder
+
+
+def compiled() -> tuple:
+    """The kernels themselves (chain_points, segment_gaps, arm_margins, command_clear, space_ladder), for other
+    compiled code to call; their arguments as the wrappers below, outputs last."""
+    return _kernels()
 
 
 def chain_points(q: np.ndarray, angle_index: np.ndarray, angle_shift: np.ndarray, joint_parent: np.ndarray,
@@ -153,3 +233,34 @@ def arm_margins(points: np.ndarray, box_low: np.ndarray, box_high: np.ndarray, t
     out = np.empty((points.shape[0], 3))
     _kernels()[2](points, box_low, box_high, table_index, table_offset, gaps, split, out)
     return out
+
+
+def command_clear(qpos: np.ndarray, qvel: np.ndarray, prev: np.ndarray, x: np.ndarray, mid: np.ndarray,
+                  half: np.ndarray, dt: float, thresholds: np.ndarray, chain: tuple, box_low: np.ndarray,
+                  box_high: np.ndarray, table_index: np.ndarray, table_offset: np.ndarray,
+                  obstacle_start: np.ndarray, obstacle_dir: np.ndarray, pair_i: np.ndarray, pair_j: np.ndarray,
+                  pair_radius: np.ndarray, split: int, margins: np.ndarray) -> int:
+    """The safety checker's rules 1-6 on one command (nu,), float64, without acting:
+    2 where a value is not finite or a target leaves one of the joint
+    intervals |x - centre| <= half (rows: the joint range's middle, prev,
+    qpos, qpos + qvel dt); else the whole step's margins go into `margins`
+    (1, 3) (`arm_margins`) and 1 where one is below its threshold, 0 where
+    none is: then no rule fires. `chain`: `NumpyChain.kernel_args`."""
+    return int(_kernels()[3](qpos, qvel, prev, x, mid, half, dt, thresholds, chain, box_low, box_high, table_index,
+                             table_offset, obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, split,
+                             margins))
+
+
+def space_ladder(prev: np.ndarray, x: np.ndarray, fractions: np.ndarray, holds: np.ndarray,
+                 thresholds: np.ndarray, chain: tuple, box_low: np.ndarray, box_high: np.ndarray,
+                 table_index: np.ndarray, table_offset: np.ndarray, obstacle_start: np.ndarray,
+                 obstacle_dir: np.ndarray, pair_i: np.ndarray, pair_j: np.ndarray, pair_radius: np.ndarray,
+                 split: int, whole: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(target (nu,), fired (rules,) bool): the safety checker's rules 5-6
+    (`safety._select` over `_keeps` of `_candidates`) on the step from `prev`
+    to `x`, each rule `holds[r]` (else scales); `whole` (1, 3) the margins of
+    `x`, the other candidates' (`fractions[1:]`) measured here."""
+    target, fired = np.empty(x.shape[0]), np.zeros(holds.shape[0], np.bool_)
+    _kernels()[4](prev, x, fractions, holds, thresholds, chain, box_low, box_high, table_index, table_offset,
+                  obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, split, whole, target, fired)
+    return target, fired

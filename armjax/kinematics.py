@@ -278,6 +278,12 @@ class NumpyChain:
                                [offset[b] @ np.append(p, 1.0) for b, p in zip(bodies, local)], len(qadr) + 1),
                    radius=np.asarray(chain.capsule_radius, np.float64).reshape(n))
 
+    @property
+    def kernel_args(self) -> tuple:
+        """The constants `clearance.chain_points` takes after q, in its order."""
+        return (self.angle_index, self.angle_shift, self.joint_parent, self.constant, self.linear,
+                self.frame_points, self.point_slot)
+
     def points_world(self, qpos: np.ndarray) -> np.ndarray:
         """(..., points, 3) at `qpos` (..., nq): the capsules' starts a0 ... a(n-1), their
         ends b0 ... b(n-1), then the site."""

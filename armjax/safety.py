@@ -66,6 +66,7 @@ VALID_ACTIONS: dict[str, tuple[str, ...]] = {
 # every command the action space can give alone and catches the ones beyond.
 LAG_STEPS = 4.0
 _TOL = 1e-6  # rad: float32 rounding of a command exactly on a bound is not a violation
+_UNSET = object()  # no obstacle set parsed yet (None is one: no obstacles)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,6 +121,9 @@ class Verdict:
     def names(self) -> tuple[str, ...]:
         """The fired rules' names (one verdict, on the host)."""
         return tuple(r for i, r in enumerate(RULES) if int(self.fired) >> i & 1)
+
+
+_CLEAR = Verdict(fired=0, first=-1)  # no rule fired (a verdict is frozen: one serves every such command)
 
 
 def _verdict(xp: Any, fired: list) -> Verdict:
@@ -421,6 +425,7 @@ class SafetyChecker:
         self.limits = lim = resolve(env, rules)
         self.nu = nu = env.action_size
         self._holds = _holds(lim)
+        self._hold_mask = np.asarray(self._holds, bool)
         # rules 2-4 as |target - centre| <= half, the centres (joint-range
         # middle, prev, q, q + qvel dt) laid out as `_centres` builds them
         self._mid = (lim.low + lim.high) / 2
@@ -436,9 +441,13 @@ class SafetyChecker:
         self._table_offset = np.tile(lim.numpy_chain.radius, 2)[ends] + (lim.table_height or 0.0)
         self._n = n
         self._layouts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._last_obstacles: tuple = (None, None, None)  # (dict, parsed, pairs)
+        self._last_obstacles: tuple = (_UNSET, None, None)  # (dict, parsed, pairs)
+        self._chain = lim.numpy_chain.kernel_args
+        self._whole = np.empty((1, 3))  # the whole step's margins, written by `clearance.command_clear`
         # the compiled kernels compile at their first call: here, not inside the control loop
         self.margins(((lim.low + lim.high) / 2)[None], self._obstacles(None))
+        self._clear(self._mid, np.zeros(nu), self._mid, self._mid, None)
+        self._space_rules(self._mid, self._mid, None, np.full((1, 3), -1.0))
 
     def _pairs(self, obstacles: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, ...]:
         """The segment pairs to measure for these obstacles (each capsule with
@@ -457,7 +466,7 @@ class SafetyChecker:
         """(starts (slots, 3), directions (slots, 3), radii (slots,)); a radius is
         -inf where a slot is empty (its clearance then inf). Kept for the last
         obstacle set: a scene's obstacles stay put."""
-        if self._last_obstacles[0] is obstacles and obstacles is not None:
+        if self._last_obstacles[0] is obstacles:
             return self._last_obstacles[1]
         parsed = parse_obstacles(obstacles)
         self._last_obstacles = (obstacles, parsed, self._pairs(parsed))
@@ -472,16 +481,20 @@ class SafetyChecker:
         return clearance.arm_margins(pts, self._box_low, self._box_high, self._table_points, self._table_offset,
                                      gap, self._n * len(start))
 
-    def _space_rules(self, prev: np.ndarray, x: np.ndarray, obstacles: dict | None) -> tuple[np.ndarray, list]:
-        """Rules 5-6: (the command, fired per rule)."""
+    def _space_rules(self, prev: np.ndarray, x: np.ndarray, obstacles: dict | None,
+                     whole: np.ndarray | None = None) -> tuple[np.ndarray, list]:
+        """Rules 5-6: (the command, fired per rule); `whole`: the margins of `x`, where measured."""
         lim, obs = self.limits, self._obstacles(obstacles)
-        whole = self.margins(x[None], obs)
+        if whole is None:
+            whole = self.margins(x[None], obs)
         if (whole[0] >= lim.thresholds).all():
             return x, [False] * len(SPACE_RULES)
-        cands = _candidates(np, lim.fractions, prev, x)
-        m = np.concatenate([whole, self.margins(cands[1:], obs)])
-        cur, fired = _select(np, _keeps(np, m, lim.thresholds), self._holds)
-        return cands[cur], [bool(f) for f in fired]
+        # the ladder of shorter steps in one compiled call (`clearance.space_ladder`)
+        i, j, radius = self._last_obstacles[2]  # `_obstacles` just parsed or kept them
+        safe, fired = clearance.space_ladder(prev, x, lim.fractions, self._hold_mask, lim.thresholds, self._chain,
+                                             self._box_low, self._box_high, self._table_points, self._table_offset,
+                                             obs[0], obs[1], i, j, radius, self._n * len(obs[0]), whole)
+        return safe, fired.tolist()
 
     def check(self, qpos: np.ndarray, qvel: np.ndarray, prev_target: np.ndarray, target: np.ndarray,
               obstacles: dict | None = None) -> tuple[np.ndarray, Verdict]:
@@ -489,10 +502,35 @@ class SafetyChecker:
 
         qpos, qvel and prev_target must be finite: a bad reading is a fault
         for the controller to handle, not a command to filter."""
-        qpos, qvel, prev, x = (np.asarray(a, np.float64) for a in (qpos, qvel, prev_target, target))
+        qpos, qvel, prev, x = (np.asarray(qpos, np.float64), np.asarray(qvel, np.float64),
+                               np.asarray(prev_target, np.float64), np.asarray(target, np.float64))
         if not qpos.shape == qvel.shape == prev.shape == x.shape == (self.nu,):
             raise ValueError(f"check: qpos, qvel, prev_target, target need shape ({self.nu},); got {qpos.shape}, "
                              f"{qvel.shape}, {prev.shape}, {x.shape}")
+        # the common case, a command no rule touches, in one compiled call; the
+        # rest from where that call found the first rule to act on
+        code = self._clear(qpos, qvel, prev, x, obstacles)
+        if code == 0:
+            return x, _CLEAR
+        if code == 1:
+            x, space = self._space_rules(prev, x, obstacles, self._whole)
+            bits = sum(1 << (5 + i) for i, f in enumerate(space) if f)
+            return x, Verdict(fired=bits, first=5 + space.index(True) if bits else -1)
+        return self._rules(qpos, qvel, prev, x, obstacles)
+
+    def _clear(self, qpos: np.ndarray, qvel: np.ndarray, prev: np.ndarray, x: np.ndarray,
+               obstacles: dict | None) -> int:
+        """`clearance.command_clear` on one command: 0 no rule fires, 1 only rules 5-6 may, 2 any may."""
+        start, direction, _ = self._obstacles(obstacles)
+        i, j, radius = self._last_obstacles[2]
+        return clearance.command_clear(qpos, qvel, prev, x, self._mid, self._half, self.limits.dt,
+                                       self.limits.thresholds, self._chain, self._box_low, self._box_high,
+                                       self._table_points, self._table_offset, start, direction, i, j, radius,
+                                       self._n * len(start), self._whole)
+
+    def _rules(self, qpos: np.ndarray, qvel: np.ndarray, prev: np.ndarray, x: np.ndarray,
+               obstacles: dict | None) -> tuple[np.ndarray, Verdict]:
+        """Every rule in turn, each acting where it fires."""
         centres = np.concatenate([self._mid, prev, qpos, qpos + qvel * self.limits.dt])
         fired = [False] * len(RULES)
         if not math.isfinite(centres.sum() + x.sum()):

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -129,10 +130,11 @@ def shaping(run, episodes: int, track: bool, directory: Path) -> list[dict]:
     return rows
 
 
-def realtime(run, steps: int, track: bool, directory: Path) -> list[dict]:
+def realtime(run, steps: int, track: bool, directory: Path, rt_priority: int | None = None) -> list[dict]:
     """The controller at the wall clock's pace until `steps` policy steps have run:
     one summary row, then one row per loop and stage."""
-    r = rehearse.build(run, rehearse.DeployConfig(robot="process"), directory)
+    controller = ControllerConfig(rt_priority=rt_priority)
+    r = rehearse.build(run, rehearse.DeployConfig(robot="process", controller=controller), directory)
     scene_list = rehearse.held_out_scenes(r.scene_env, 1000)
     played, i = [], 0
     try:
@@ -144,7 +146,8 @@ def realtime(run, steps: int, track: bool, directory: Path) -> list[dict]:
     doc = rehearse.report(r, played, 0.0)
     rehearse.print_report(doc)
     policy = "stack" if track else "reach"
-    summary = {"policy": policy, "loop": "all", "stage": "summary", "policy_steps": doc["policy_steps"],
+    summary = {"policy": policy, "loop": "all", "stage": "summary", "rt_priority": rt_priority,
+               "load_average_1min": os.getloadavg()[0], "policy_steps": doc["policy_steps"],
                "servo_ticks": doc["servo_ticks"], "misses_policy": doc["deadline_misses"]["policy"],
                "misses_servo": doc["deadline_misses"]["servo"], "episodes": doc["episodes"],
                "success": doc["success_rate"], "events": doc["events"]}
@@ -170,6 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--realtime-steps", type=int, default=10_000)
     p.add_argument("--adapted", type=Path, default=None, help="a run `deploy adapt` wrote: its before/after table")
     p.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS)
+    p.add_argument("--rt-priority", type=int, default=None,
+                   help="latency: the controller at this SCHED_FIFO priority (1-99; needs CAP_SYS_NICE)")
     p.add_argument("--tag", default=None)
     args = p.parse_args(argv)
     rows: dict[str, list[dict]] = {name: [] for name in args.sections}
@@ -182,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         if "shaping" in rows:
             rows["shaping"] += shaping(run, args.episodes, track, directory)
         if "latency" in rows:
-            rows["latency"] += realtime(run, args.realtime_steps, track, directory)
+            rows["latency"] += realtime(run, args.realtime_steps, track, directory, args.rt_priority)
     if "adapt" in rows and args.adapted is not None:
         rows["adapt"] = adaptation(args.adapted)
     config = {k: str(v) for k, v in vars(args).items()}

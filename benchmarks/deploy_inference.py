@@ -27,6 +27,7 @@ import gc
 import sys
 import tempfile
 import time
+import types
 from pathlib import Path
 
 import jax
@@ -54,7 +55,9 @@ def untrained_run(env, space_name: str, hidden: tuple[int, ...], seed: int = 0) 
     n = env.observation_size
     stats = RunningStats(count=jnp.asarray(1000.0), mean=jnp.asarray(rng.normal(size=n) * 0.1, jnp.float32),
                          m2=jnp.asarray(1000.0 * rng.uniform(0.5, 2.0, size=n), jnp.float32))
-    return Run({"env": {"name": env.config.name}}, env, space, trainer, None, params, stats, None)
+    # the exporter reads the run's config by attribute (`TrainConfig`): only the env's name
+    config = types.SimpleNamespace(env=types.SimpleNamespace(name=env.config.name))
+    return Run(config, env, space, trainer, None, params, stats, None)
 
 
 def time_calls(policy, observations: np.ndarray, calls: int, warmup: int = 2000) -> np.ndarray:

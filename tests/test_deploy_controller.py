@@ -266,3 +266,41 @@ def test_bad_controller_settings_name_the_value(reach_env):
         _controller(reach_env, servo_dt=0.003)
     with pytest.raises(ValueError, match="trips_to_stop=0: must be >= 1"):
         ControllerConfig(trips_to_stop=0)
+    with pytest.raises(ValueError, match="rt_priority=0: a SCHED_FIFO priority is 1-99"):
+        ControllerConfig(rt_priority=0)
+
+
+def test_a_realtime_priority_holds_for_the_episode_only(reach_env, open_scenes):
+    """SCHED_FIFO while the episode runs, the thread's own scheduler again after (where permitted)."""
+    import os
+
+    before = os.sched_getscheduler(0)
+    ctl, robot, task, policy = _controller(reach_env, rt_priority=1)
+    seen = []
+    ctl.log = lambda row: seen.append(os.sched_getscheduler(0))
+    try:
+        _play(ctl, robot, open_scenes[0], policy)
+    except PermissionError:
+        pytest.skip("no CAP_SYS_NICE here")
+    assert seen and set(seen) == {os.SCHED_FIFO} and os.sched_getscheduler(0) == before
+
+
+def test_warming_runs_the_policy_again_and_changes_nothing(reach_env, open_scenes):
+    """Paced, the wait before each policy cycle runs the policy (and checker) on
+    the last inputs once more; the commands, outcome and events stay the same."""
+    episodes, calls = {}, {}
+    for warm in (False, True):
+        task, robot = TaskModel(reach_env), SimRobot(reach_env.model, realtime=False)
+        policy = GoalPolicy(task, reach_env)
+        ctl = Controller(robot, task, policy, PassChecker(), NoShaping(reach_env.action_size),
+                         ControllerConfig(realtime=True, warm=warm))
+        seen = []
+        ctl.policy = lambda obs, policy=policy, seen=seen: seen.append(obs.copy()) or policy(obs)
+        episodes[warm] = _play(ctl, robot, open_scenes[0], policy)
+        calls[warm] = len(seen)
+        commands = [np.asarray(o) for o in seen]
+        if warm:  # each warming call repeats the observation before it
+            assert any(np.array_equal(a, b) for a, b in zip(commands, commands[1:]))
+    assert calls[True] > calls[False]
+    assert episodes[True].outcome == episodes[False].outcome == "success"
+    assert [e.kind for e in episodes[True].events] == [e.kind for e in episodes[False].events]

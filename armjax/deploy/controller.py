@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import math
+import os
 import time
 from typing import Any, Callable, Protocol
 
@@ -59,6 +61,18 @@ class ControllerConfig:
     # no garbage collection inside an episode (collected between episodes): a
     # full collection stalls the loop for milliseconds
     gc_pause: bool = True
+    # SCHED_FIFO priority (1-99) of the controller's thread while an episode
+    # runs, None: the default scheduler. On a host of few cores every other
+    # thread that wakes takes a core from one of the two spinning loops (the
+    # controller's, the robot's); at a real-time priority it is never the
+    # controller's. Needs CAP_SYS_NICE; the spinning loop then owns its core,
+    # so leave the others to the rest of the host (no more spinning loops at
+    # such a priority than cores less one)
+    rt_priority: int | None = None
+    # paced (realtime) only: in the wait before each policy cycle, run the
+    # policy and the checker once on the last cycle's inputs, so the cycle
+    # finds them in the caches (`Controller._warm`)
+    warm: bool = True
 
     def __post_init__(self) -> None:
         for name in ("servo_dt", "inference_budget"):
@@ -67,6 +81,8 @@ class ControllerConfig:
         for name in ("stale_ticks", "trips_to_stop"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)}: must be >= 1")
+        if self.rt_priority is not None and not 1 <= self.rt_priority <= 99:
+            raise ValueError(f"rt_priority={self.rt_priority}: a SCHED_FIFO priority is 1-99 (None: the default)")
 
 
 class Policy(Protocol):
@@ -103,6 +119,20 @@ class Episode:
     min_self_margin: float
     events: list[Event]
     longest_hold: int = 0  # the most policy steps in a row the checker held the arm
+
+
+def _realtime(priority: int | None) -> tuple[int, os.sched_param] | None:
+    """Puts this thread at SCHED_FIFO `priority`; the (policy, param) to restore, None where unchanged."""
+    if priority is None:
+        return None
+    before = (os.sched_getscheduler(0), os.sched_getparam(0))
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # PermissionError without CAP_SYS_NICE
+    return before
+
+
+def _finite(x: np.ndarray) -> bool:
+    """Every value finite: a finite sum says so in one call (only a sum that overflows needs the element-wise test)."""
+    return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
 
 class _Fault(Exception):
@@ -189,22 +219,27 @@ class Controller:
         self.ticks = int(round(ticks))
         self.timing = Timing()
         self._next = 0.0  # the wall-clock time of the next servo tick
+        self._warm_args: tuple | None = None  # the last policy cycle's (obs, qpos, qvel, prev target, target)
         self._t0 = 0.0
 
     # ------------------------------------------------------------- episodes
     def run(self, scene: Any) -> Episode:
         """One episode from where the arm stands: refused, or played to its end."""
+        scheduler = _realtime(self.config.rt_priority)  # first: where it is refused nothing else has changed
         paused = self.config.gc_pause and gc.isenabled()
         if paused:
             gc.disable()
         try:
             return self._run(scene)
         finally:
+            if scheduler is not None:
+                os.sched_setscheduler(0, *scheduler)
             if paused:
                 gc.enable()
 
     def _run(self, scene: Any) -> Episode:
         self._t0 = time.perf_counter()
+        self._warm_args = None
         events: list[Event] = []
         refusal = self.task.start(scene)  # planning, where the task plans, happens here: before the arm moves
         if refusal is not None:
@@ -230,8 +265,8 @@ class Controller:
                         self.robot.stop()
                     return Episode(outcome, step, dist, *margins, events, cycle.longest_hold)
                 self._policy_cycle(reading, cycle, step, events, start, read)
-                for _ in range(self.ticks - 1):
-                    self._servo_tick(cycle)
+                for tick in range(self.ticks - 1):
+                    self._servo_tick(cycle, warm=tick == self.ticks - 2)
         except _Fault as fault:
             return self._fault(fault, cycle, events, margins)
         raise AssertionError("unreachable")
@@ -273,12 +308,13 @@ class Controller:
         t_judged = now()  # the outcome check in between is the evaluation's, not the robot's
         obs = self.task.observe(reading.qpos, reading.qvel, cycle.target, cycle.action, step)
         t_obs = now()
+        prev = cycle.target
         action = self.policy(obs)
         t_inf = now()
         if t_inf - t_obs > self.config.inference_budget:
             events.append(Event(self._since(), "overrun", f"inference {1e6 * (t_inf - t_obs):.0f} us: held"))
             cycle.action = np.zeros_like(cycle.action)
-        elif not np.isfinite(action).all():
+        elif not _finite(action):
             raise _Fault("nonfinite", f"policy step {step}: non-finite action", retreat=True)
         else:
             self._checked(reading, cycle, self.task.command(cycle.target, action, step), step, events)
@@ -294,6 +330,10 @@ class Controller:
                            ("check", t_inf, t_check), ("shape", t_check, t_shape), ("command", t_shape, t_cmd)):
             stages[name].append(b - a)
         stages["cycle"].append((read - start) + (t_cmd - t_judged))
+        self._warm_args = None
+        if self.config.warm and (t_inf - t_obs) + (t_check - t_inf) < self.config.servo_dt / 4:
+            qpos, qvel = self._commanded_state(reading)
+            self._warm_args = (obs, qpos, qvel, prev, cycle.target)
         if self.log is not None:
             self.log({"t": self._since(), "step": step, "qpos": reading.qpos.tolist(), "qvel": reading.qvel.tolist(),
                       "action": cycle.action.tolist(), "target": cycle.target.tolist(), "setpoint": setpoint.tolist()})
@@ -335,7 +375,7 @@ class Controller:
             return reading.qpos, reading.qvel
         return state[0], state[1]
 
-    def _servo_tick(self, cycle: _Cycle) -> None:
+    def _servo_tick(self, cycle: _Cycle, warm: bool = False) -> None:
         now = time.perf_counter
         t0 = now()
         self._read(cycle)
@@ -347,7 +387,7 @@ class Controller:
         stages = self.timing.servo
         for name, a, b in (("read", t0, t1), ("shape", t1, t2), ("command", t2, t3), ("cycle", t0, t3)):
             stages[name].append(b - a)
-        self._pace("servo")
+        self._pace("servo", warm)
 
     def _read(self, cycle: _Cycle) -> JointState:
         """The arm's state; a lost or stale reading is a fault (stop, no retreat: the arm's state is unknown)."""
@@ -355,7 +395,7 @@ class Controller:
             reading = self.robot.read()
         except Exception as err:  # a driver's error of any kind means the same: no state
             raise _Fault("lost", f"read() raised {type(err).__name__}: {err}", retreat=False) from err
-        if reading is None or not (np.isfinite(reading.qpos).all() and np.isfinite(reading.qvel).all()):
+        if reading is None or not (_finite(reading.qpos) and _finite(reading.qvel)):
             raise _Fault("lost", "no reading" if reading is None else "non-finite reading", retreat=False)
         if reading.stamp <= cycle.stamp:
             cycle.unchanged += 1
@@ -366,12 +406,16 @@ class Controller:
             cycle.unchanged, cycle.stamp = 0, reading.stamp
         return reading
 
-    def _pace(self, loop: str) -> None:
-        """Waits for the next servo tick; a cycle that ends after it missed its deadline."""
+    def _pace(self, loop: str, warm: bool = False) -> None:
+        """Waits for the next servo tick; a cycle that ends after it missed its deadline.
+        `warm`: the next tick is a policy cycle's, whose stages are run once on the
+        last cycle's inputs first, where the wait leaves time for them."""
         self.timing.cycles[loop] += 1
         if not self.config.realtime:
             return
         self._next += self.config.servo_dt
+        if warm and self._warm_args is not None and self._next - time.perf_counter() > self.config.servo_dt / 2:
+            self._warm()  # (`_warm_args` only where the last cycle's policy and checker took < a quarter tick)
         remaining = self._next - time.perf_counter()
         if remaining < 0:
             self.timing.misses[loop] += 1
@@ -381,6 +425,17 @@ class Controller:
             time.sleep(remaining - 3e-4)
         while time.perf_counter() < self._next:
             pass
+
+    def _warm(self) -> None:
+        """The policy and the checker once on the last cycle's inputs, results
+        dropped: between policy cycles the servo ticks and the host's other
+        work evict their code and constants from the caches, and the next
+        cycle would fetch them again from memory (on a shared 2-core VM that
+        made inference in the loop ~10x its cost in a tight loop). Both are
+        pure: nothing they return or keep changes."""
+        obs, qpos, qvel, prev, target = self._warm_args
+        self.policy(obs)
+        self.checker.check(qpos, qvel, prev, target, self.task.obstacles)
 
     def _since(self) -> float:
         return time.perf_counter() - self._t0

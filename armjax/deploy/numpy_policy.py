@@ -68,9 +68,24 @@ def _unary(ufunc: np.ufunc) -> Callable:
     return bind
 
 
+# np.clip's ufunc (maximum, then minimum, NaN kept) as one call; the pair of calls where NumPy does not expose it
+_CLIP = getattr(getattr(np, "_core", getattr(np, "core", None)), "umath", None)
+_CLIP = getattr(_CLIP, "clip", None)
+
+
+def _fitted(x: Any, shape: tuple) -> Any:
+    """A constant (read-only, `bind` marks them) broadcast to `shape` once: a
+    ufunc over two arrays of one shape skips the broadcasting set-up, half
+    its cost on these sizes. Buffers, and scalars, as they are."""
+    if isinstance(x, np.ndarray) and not x.flags.writeable and x.shape != shape and x.ndim:
+        return np.ascontiguousarray(np.broadcast_to(x, shape))
+    return x
+
+
 def _binary(ufunc: np.ufunc) -> Callable:
     def bind(ins: list, attrs: dict) -> tuple[np.ndarray, list[Step]]:
         out = np.asarray(ufunc(ins[0], ins[1]))
+        ins = [_fitted(x, out.shape) for x in ins]
         # np.maximum/np.minimum take out only as a keyword
         if ufunc in (np.maximum, np.minimum):
             return out, [functools.partial(ufunc, ins[0], ins[1], out=out)]
@@ -82,7 +97,7 @@ def _binary(ufunc: np.ufunc) -> Callable:
 def _gemm(ins: list, attrs: dict) -> tuple[np.ndarray, list[Step]]:
     x, w, b = ins
     out = np.dot(x, w) + b
-    return out, [functools.partial(np.dot, x, w, out), functools.partial(np.add, out, b, out)]
+    return out, [functools.partial(np.dot, x, w, out), functools.partial(np.add, out, _fitted(b, out.shape), out)]
 
 
 def _matmul(ins: list, attrs: dict) -> tuple[np.ndarray, list[Step]]:
@@ -94,6 +109,8 @@ def _clip(ins: list, attrs: dict) -> tuple[np.ndarray, list[Step]]:
     # max then min, as jnp.clip: NaN stays NaN
     lo, hi = np.float32(attrs["lo"]), np.float32(attrs["hi"])
     out = np.minimum(np.maximum(ins[0], lo), hi)
+    if _CLIP is not None:
+        return out, [functools.partial(_CLIP, ins[0], lo, hi, out)]
     return out, [functools.partial(np.maximum, ins[0], lo, out=out), functools.partial(np.minimum, out, hi, out=out)]
 
 
@@ -205,7 +222,10 @@ def bind(program: Program, batch: int) -> tuple[np.ndarray, np.ndarray, list[Ste
     """(input buffer (batch, obs_size), output buffer (batch, nu), steps):
     write observations into the input, call every step in order, read the output."""
     size = int(program.meta["observation_size"])
-    values: dict[str, np.ndarray] = {INPUT: np.zeros((batch, size), np.float32), **program.consts}
+    values: dict[str, np.ndarray] = {INPUT: np.zeros((batch, size), np.float32)}
+    for name, const in program.consts.items():
+        values[name] = const.view()
+        values[name].flags.writeable = False  # a constant: `_fitted` may lay it out to its op's shape
     steps: list[Step] = []
     # bind-time values come from a zero observation: nothing there is undefined,
     # but a division may still see a zero in a program of someone else's making

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from armjax import clearance, safety
+from armjax.deploy import kernels
 from armjax.envs.base import Env, State
 from armjax.kinematics import NumpyChain
 
@@ -152,7 +153,7 @@ class TaskModel:
         self.home = np.asarray(env.scene.home, np.float64)[: len(self.lo)]
         self.layout = env.observation_layout
         self.frame_size = max(s.stop for s in self.layout.values())
-        self._frame = np.zeros(self.frame_size)
+        self._frames = np.zeros((self.history, self.frame_size), np.float32)  # newest first
         self.tracking = getattr(env, "bank", None) is not None  # a task that follows a plan (`ArmTrack`)
         self.track = c.track if self.tracking else None
         if self.tracking and planner is None:
@@ -160,8 +161,37 @@ class TaskModel:
         self.planner = planner
         self.reach = _reach(env, self.geometry, self.lo, self.hi)
         self._scene: Scene | None = None
-        self._measured: tuple[np.ndarray, Measure] | None = None
-        self._own_cache: dict[bytes, float] = {}
+        self._measured: tuple[bytes, Measure] | None = None
+        self._kernel_constants(env)
+
+    def _kernel_constants(self, env: Env) -> None:
+        """What `kernels.observe` takes besides the reading, laid out once; compiled here, not in the loop."""
+        c, at = self.config, dict(self.layout)
+        # the optional features this task leaves out are absent for the kernel
+        for name, on in (("to_target_fine", c.target_fine_scale > 0), ("obstacle_position", self._obstacle_obs),
+                         ("link_clearance", self._obstacle_obs and self._link_obs),
+                         ("self_clearance", self._self_obs), ("plan", self.tracking)):
+            if not on:
+                at.pop(name, None)
+        self._at = kernels.frame_offsets(at)
+        self._mid_half = np.stack([self.mid, self.half])
+        self._scalars = np.asarray([self.radius, c.velocity_obs_scale, c.target_fine_scale, c.clearance_obs_scale],
+                                   np.float64)
+        self._lookahead = np.asarray(self.track.lookahead if self.tracking else (), np.int64)
+        nu = len(self.lo)
+        # link_slot, centres, used, plan where the task has none
+        self._empty = (np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((0, 1)), np.zeros((1, nu)))
+        zero = np.zeros(nu)
+        base = self._at.copy()
+        base[kernels.FEATURES.index("obstacle_position"):] = -1  # the features that read the scene's arrays
+        kernels.observe(self._frames[0], np.zeros(self.frame_size), base,
+                        zero, zero, zero, np.zeros(3), np.zeros(3), self._mid_half, self._scalars, *self._empty[:3],
+                        np.zeros(0), self._empty[3], self._lookahead, self.step_size, zero, 0)
+        g = self.geometry
+        # the guard's self clearance: the chain, the checked pairs and their summed radii
+        self._own_pairs = (g.chain.kernel_args, g.pair_i.astype(np.intp), g.pair_j.astype(np.intp),
+                           g.radius[g.pair_i] + g.radius[g.pair_j])
+        kernels.command(zero, zero, self.step_size, self.lo, self.hi, 1.0, zero, False, 0.0, *self._own_pairs)
 
     # ---------------------------------------------------------------- scene
     @property
@@ -177,15 +207,16 @@ class TaskModel:
             return f"target {np.round(scene.target, 3).tolist()} is {far:.3f} m from the base, beyond the " \
                    f"arm's reach of {self.reach[1]:.3f} m"
         self._scene, self._plan = scene, None
+        self._target = np.ascontiguousarray(scene.target, np.float64)  # float64: see `_scene_frame`
         if self.tracking:
             plan = self.planner(scene)
             if plan is None:
                 return "plan failed: no collision-free path to the target"
-            self._plan = np.asarray(plan, np.float64)
+            self._plan = np.ascontiguousarray(plan, np.float64)
         self._prev_ee = self.geometry.ee(np.asarray(scene.start, np.float64))
         self._settled = 0
-        self._history: list[np.ndarray] = []
-        self._measured, self._own_cache = None, {}
+        self._fresh = True  # the next frame starts the history
+        self._measured = None
         self._static = self._scene_frame(scene)
         return None
 
@@ -201,94 +232,60 @@ class TaskModel:
             frame[at["obstacle_radius"]] = np.where(active, scene.obstacles["radius"], 0.0) / r
             frame[at["obstacle_active"]] = active
             # the obstacle positions relative to the end effector: centre - ee where a slot is used, else 0
-            self._centres = np.where(active[:, None], scene.obstacles["center"], 0.0)
+            # float64 (a float32 scene's values exactly): the compiled observation takes one layout of arrays,
+            # and a new one would compile inside the control loop
+            self._centres = np.ascontiguousarray(np.where(active[:, None], scene.obstacles["center"], 0.0), np.float64)
             self._used = active[:, None].astype(np.float64)
         return frame
 
     def observe(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, prev_action: np.ndarray,
                 step: int) -> np.ndarray:
-        """The policy's observation, as `ArmReach` builds it (newest frame first)."""
-        c, r, at, frame = self.config, self.radius, self.layout, self._frame
+        """The policy's observation, as `ArmReach` builds it (newest frame first): one compiled call
+        (`armjax.deploy.kernels.observe`) on the geometry the outcome check measured."""
         q = np.asarray(qpos, np.float64)
         m = self._measure(q)
-        to_target = self._scene.target - m.ee
-        np.copyto(frame, self._static)
-        frame[at["qpos"]] = (q[: len(self.lo)] - self.mid) / self.half
-        frame[at["qvel"]] = np.tanh(np.asarray(qvel) / c.velocity_obs_scale)
-        frame[at["ee"]] = m.ee / r
-        frame[at["to_target"]] = to_target / r
-        frame[at["distance"]] = np.sqrt(to_target @ to_target) / r
-        frame[at["prev_action"]] = prev_action
-        if c.target_fine_scale > 0:
-            frame[at["to_target_fine"]] = np.tanh(to_target / c.target_fine_scale)
-        if self._obstacle_obs:
-            self._obstacle_features(frame, m)
-        if self._self_obs:
-            frame[at["self_clearance"]] = np.clip(m.self_pairs, 0.0, c.clearance_obs_scale) / c.clearance_obs_scale
-        if self.tracking:
-            self._plan_features(frame, np.asarray(ctrl, np.float64), step)
-        out = frame.astype(np.float32)
+        empty, frames = self._empty, self._frames
+        link_slot = m.link_slot if self._obstacle_obs else empty[0]
+        centres, used = (self._centres, self._used) if self._obstacle_obs else (empty[1], empty[2])
+        if self.history > 1:
+            frames[1:] = frames[:-1]  # the oldest frame out
+        kernels.observe(frames[0], self._static, self._at, q, np.asarray(qvel, np.float64),
+                        np.asarray(prev_action, np.float64), m.ee, self._target, self._mid_half,
+                        self._scalars, link_slot, centres, used, m.self_pairs,
+                        self._plan if self.tracking else empty[3], self._lookahead, self.step_size,
+                        np.asarray(ctrl, np.float64), step)
         if self.history == 1:
-            return out
-        # the env starts an episode's history with copies of its first frame
-        self._history = ([out] + self._history)[: self.history] if self._history else [out] * self.history
-        return np.concatenate(self._history)
+            return frames[0].copy()
+        if self._fresh:  # the env starts an episode's history with copies of its first frame
+            self._fresh = False
+            frames[1:] = frames[0]
+        return frames.ravel().copy()
 
     def _measure(self, qpos: np.ndarray) -> Measure:
         """The geometry at `qpos`, once per reading: the outcome check and the observation share it."""
-        if self._measured is None or not np.array_equal(self._measured[0], qpos):
-            self._measured = (np.array(qpos), self.geometry.measure(qpos, self._scene.obstacles))
+        key = qpos.tobytes()  # the same bytes, the same geometry (a cheaper test than np.array_equal)
+        if self._measured is None or self._measured[0] != key:
+            self._measured = (key, self.geometry.measure(qpos, self._scene.obstacles))
         return self._measured[1]
-
-    def _obstacle_features(self, frame: np.ndarray, m: Measure) -> None:
-        at, r, scale = self.layout, self.radius, self.config.clearance_obs_scale
-        per_slot = m.link_slot.min(axis=0)
-        nearest = int(np.argmin(per_slot))
-        rel = self._centres - m.ee * self._used
-        frame[at["obstacle_position"]] = rel.ravel() / r
-        frame[at["nearest_obstacle"]] = rel[nearest] / r
-        frame[at["clearance"]] = min(max(per_slot[nearest], 0.0), scale) / scale
-        if self._link_obs:
-            frame[at["link_clearance"]] = np.clip(m.link_slot.min(axis=1), 0.0, scale) / scale
 
     def _reference(self, step: int) -> np.ndarray:
         return self._plan[min(step, len(self._plan) - 1)]
 
-    def _plan_features(self, frame: np.ndarray, ctrl: np.ndarray, step: int) -> None:
-        """`armjax.envs.track.bank.features` for this scene's plan."""
-        plan = frame[self.layout["plan"]].reshape(len(self.track.lookahead), -1)
-        for row, k in zip(plan, self.track.lookahead):
-            row[:] = np.clip((self._reference(step + k) - ctrl) / (k * self.step_size), -2.0, 2.0)
-        length = len(self._plan)
-        frame[self.layout["plan_left"]] = 1.0 - min(step, length) / max(length, 1)
-
     # -------------------------------------------------------------- command
     def command(self, ctrl: np.ndarray, action: np.ndarray, step: int) -> np.ndarray:
         """The joint targets `action` leads to from targets `ctrl`, as the env's step makes them."""
-        t = self.track
-        applied = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
-        if self.tracking and t.feedforward:
-            length = len(self._plan)
+        t, ctrl = self.track, np.asarray(ctrl, np.float64)
+        feedforward = self.tracking and t.feedforward
+        share, reference = 1.0, ctrl
+        if feedforward:
             share = t.residual if t.fade is None else \
-                t.residual * np.clip((length - 1 + t.fade - step) / t.fade, 0.0, 1.0)
-            feedforward = np.clip((self._reference(step + 1) - ctrl) / self.step_size, -1.0, 1.0)
-            applied = np.clip(share * applied + feedforward, -1.0, 1.0)
-        new = np.clip(ctrl + applied * self.step_size, self.lo, self.hi)
-        if self.guard is not None:
-            # the env's guard: hold where the new targets bring two links within
-            # the margin and closer than the current targets have them
-            now, then = self._own(ctrl), self._own(new)
-            if not (then >= self.guard or then >= now):
-                return np.asarray(ctrl, np.float64)
-        return new
-
-    def _own(self, q: np.ndarray) -> float:
-        """The self clearance of joint targets; the last step's new targets are this step's current ones."""
-        key = q.tobytes()
-        if key not in self._own_cache:
-            self._own_cache = {k: v for k, v in list(self._own_cache.items())[-1:]}
-            self._own_cache[key] = float(self.geometry.measure(q, None).own)
-        return self._own_cache[key]
+                t.residual * min(max((len(self._plan) - 1 + t.fade - step) / t.fade, 0.0), 1.0)
+            reference = self._reference(step + 1)
+        # with the env's guard: held where the new targets bring two links within
+        # the margin and closer than the current targets have them
+        new, held = kernels.command(ctrl, np.asarray(action, np.float64), self.step_size, self.lo, self.hi, share,
+                                    reference, feedforward, self.guard, *self._own_pairs)
+        return ctrl if held else new
 
     # -------------------------------------------------------------- outcome
     def judge(self, qpos: np.ndarray, step: int) -> tuple[float, float, float, bool]:
@@ -296,7 +293,7 @@ class TaskModel:
         s = self.success
         m = self._measure(np.asarray(qpos, np.float64))
         ee = m.ee
-        dist = float(np.linalg.norm(self._scene.target - ee))
+        dist = float(np.linalg.norm(self._target - ee))
         world, own = float(m.world), float(m.own)
         speed = float(np.linalg.norm(ee - self._prev_ee)) / self.ctrl_dt
         self._prev_ee = ee

@@ -54,19 +54,22 @@ class _Block:
     def size(nu: int) -> int:
         return 8 * (4 + 3 * nu)
 
+    # the counter as a Python float (`item`): NumPy scalar arithmetic costs a
+    # microsecond a step, and these run inside the robot's cycle
     @staticmethod
     def write(block: np.ndarray, values: np.ndarray) -> None:
-        block[0] += 1  # odd: being written
+        seq = block.item(0)
+        block[0] = seq + 1  # odd: being written
         block[1:] = values
-        block[0] += 1
+        block[0] = seq + 2
 
     @staticmethod
     def read(block: np.ndarray) -> np.ndarray:
         while True:
-            seq = block[0]
+            seq = block.item(0)
             if seq % 2 == 0:
                 out = block.copy()
-                if block[0] == seq:
+                if block.item(0) == seq:
                     return out
 
 
@@ -161,11 +164,12 @@ class ProcessRobot:
     # ------------------------------------------------------------ interface
     def read(self) -> JointState | None:
         r = _Block.read(self._block.reading)
-        if r[1] == _LOST:
+        status = r.item(1)
+        if status == _LOST:
             return None
-        if r[1] == _RAISED:
+        if status == _RAISED:
             raise RobotFault("the simulated robot's read failed (injected fault)")
-        return JointState(float(r[2]), r[3:3 + self.nu], r[3 + self.nu:])
+        return JointState(r.item(2), r[3:3 + self.nu], r[3 + self.nu:])
 
     def command(self, q_target: np.ndarray) -> None:
         _Block.write(self._block.command, np.asarray(q_target, np.float64))

@@ -30,6 +30,7 @@ import numpy as np
 from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError
 
 SHAPERS = ("ruckig", "exponential", "none")
+_WORKING, _FINISHED = Result.Working, Result.Finished  # read once: a pybind11 enum's attribute costs a lookup
 
 
 class Shaper(Protocol):
@@ -42,7 +43,9 @@ class Shaper(Protocol):
 
 def _vector(x, n: int, what: str) -> np.ndarray:
     x = np.asarray(x, np.float64)
-    if x.shape != (n,) or not np.isfinite(x).all():
+    # a finite sum says every value is finite in one cheap call; only an
+    # overflowing one needs the element-wise test
+    if x.shape != (n,) or not (math.isfinite(x.sum()) or np.isfinite(x).all()):
         raise ValueError(f"{what} must be {n} finite values, got shape {x.shape}: {x}")
     return x.copy()
 
@@ -129,6 +132,7 @@ class RuckigShaper:
         self.max_velocity = _limits(max_velocity, nu, "max_velocity")
         self.max_acceleration = _limits(max_acceleration, nu, "max_acceleration")
         self.max_jerk = _limits(max_jerk, nu, "max_jerk")
+        self._low_velocity = -self.max_velocity
         self._otg = Ruckig(nu, self.servo_dt)
         self._in, self._out = InputParameter(nu), OutputParameter(nu)
         self._in.max_velocity = self.max_velocity.tolist()
@@ -154,7 +158,8 @@ class RuckigShaper:
         q = _vector(q, self.nu, "target")
         period = self._ticks * self.servo_dt
         if self.follow and period > 0:
-            velocity = np.clip((q - self._target) / period, -self.max_velocity, self.max_velocity)
+            # np.clip's arithmetic (maximum, then minimum) without its wrapper's cost
+            velocity = np.minimum(np.maximum((q - self._target) / period, self._low_velocity), self.max_velocity)
             self._plan(q, velocity, self.arrival * period)
         else:
             self._plan(q, np.zeros(self.nu), None)
@@ -193,7 +198,7 @@ class RuckigShaper:
     def _update(self) -> np.ndarray:
         result = self._solve()
         self._out.pass_to_input(self._in)
-        self._finished = result == Result.Finished
+        self._finished = result == _FINISHED
         q = np.array(self._out.new_position)
         if self._finished:
             self._hold = q
@@ -204,19 +209,19 @@ class RuckigShaper:
         a pass-through state with a set duration; the plan is then relaxed,
         first to the time-optimal pass, then to a stop at the target, so a
         numerical corner never costs the arm its setpoint stream."""
-        relaxations = [lambda: setattr(self._in, "minimum_duration", None),
-                       lambda: setattr(self._in, "target_velocity", [0.0] * self.nu)]
+        relaxations = None  # built at the first failure: the common case pays nothing for them
         while True:
             try:
-                result = self._otg.update(self._in, self._out)
+                result, why = self._otg.update(self._in, self._out), None
             except RuckigError as err:
                 result, why = Result.Error, str(err).strip().splitlines()[0]
-            else:
-                why = str(result)
-            if result in (Result.Working, Result.Finished):
+            if result == _WORKING or result == _FINISHED:
                 return result
+            if relaxations is None:
+                relaxations = [lambda: setattr(self._in, "minimum_duration", None),
+                               lambda: setattr(self._in, "target_velocity", [0.0] * self.nu)]
             if not relaxations:
-                raise RuntimeError(f"ruckig could not plan to {self._in.target_position}: {why}")
+                raise RuntimeError(f"ruckig could not plan to {self._in.target_position}: {why or result}")
             relaxations.pop(0)()
 
 
