@@ -42,6 +42,7 @@ def _kernels() -> Any:
     import numba
 
     njit = numba.njit(cache=True, nogil=True, error_model="numpy")
+    inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
     @njit
     def chain_points(q, angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot, out):
@@ -77,29 +78,29 @@ def _kernels() -> Any:
                 for r in range(3):
                     out[c, i, r] = world[point_slot[i], r]
 
+    @inline
+    def _segment(points, c, n, obstacle_start, obstacle_dir, seg, r):
+        # (start, direction) component r of segment `seg` (`segment_gaps`' numbering)
+        if seg < n:
+            return points[c, seg, r], points[c, n + seg, r] - points[c, seg, r]
+        return obstacle_start[seg - n, r], obstacle_dir[seg - n, r]
+
     @njit
     def segment_gaps(points, n, obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, out):
-        # segment s < n: arm capsule s (start points[s], end points[n + s]); s >= n: obstacle s - n
-        k = points.shape[0]
-        p1, d1, p2, d2 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-        for c in range(k):
+        # segment s < n: arm capsule s (start points[s], end points[n + s]); s >= n: obstacle s - n.
+        # Scalars only: a loop over (index, start, direction) tuples cost ~10x the arithmetic
+        for c in range(points.shape[0]):
             for p in range(pair_i.shape[0]):
-                for seg, start, direction in ((pair_i[p], p1, d1), (pair_j[p], p2, d2)):
-                    for r in range(3):
-                        if seg < n:
-                            start[r] = points[c, seg, r]
-                            direction[r] = points[c, n + seg, r] - points[c, seg, r]
-                        else:
-                            start[r] = obstacle_start[seg - n, r]
-                            direction[r] = obstacle_dir[seg - n, r]
                 a = b = cc = e = f = rr = 0.0
                 for r in range(3):
-                    w = p1[r] - p2[r]
-                    a += d1[r] * d1[r]
-                    b += d1[r] * d2[r]
-                    cc += d1[r] * w
-                    e += d2[r] * d2[r]
-                    f += d2[r] * w
+                    p1, d1 = _segment(points, c, n, obstacle_start, obstacle_dir, pair_i[p], r)
+                    p2, d2 = _segment(points, c, n, obstacle_start, obstacle_dir, pair_j[p], r)
+                    w = p1 - p2
+                    a += d1 * d1
+                    b += d1 * d2
+                    cc += d1 * w
+                    e += d2 * d2
+                    f += d2 * w
                     rr += w * w
                 denom = a * e - b * b
                 s = (b * f - cc * e) / max(denom, 1e-9) if denom > 1e-9 else 0.0
