@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "armjax"
 # lowest first; a module may import from its own layer and the ones before it
 LAYERS = (
     ("schema", "normalize", "geometry", "scalars", "compile_cache", "rundir"),  # pure helpers, the compile cache, run directories' locks and atomic writes
-    ("physics", "kinematics", "clearance", "urdf", "mjcf", "self_collision", "robots"),  # the arm: integrators, kinematics, its own collisions
+    ("physics", "kinematics", "clearance", "clearance_numba", "urdf", "mjcf", "self_collision", "robots"),  # the arm: integrators, kinematics, its own collisions
     ("envs",),  # tasks: reset / step
     ("spaces", "curriculum", "adapters"),  # what sits on an env: actions, schedules, other RL stacks
     ("safety",),  # the checker's rules over a state and a command (JAX and NumPy twins)
@@ -31,7 +31,8 @@ LAYERS = (
 # function-level imports kept on purpose: optional extras, and backends that
 # cost seconds to import but serve one configuration
 LAZY = {"onnx", "onnxruntime", "numba", "tqdm", "tensorboardX", "imageio", "armjax.physics.mjx",
-        "armjax.physics.mujoco_batch", "armjax.physics.chain"}
+        "armjax.physics.mujoco_batch", "armjax.physics.chain",
+        "armjax.clearance_numba", "armjax.deploy.kernels_numba"}  # Numba's kernels
 
 
 def _layer(module: str) -> int:
