@@ -37,6 +37,8 @@ from armjax.deploy.robot import JointState, RobotInterface
 
 POLICY_STAGES = ("read", "observe", "infer", "check", "shape", "command")
 SERVO_STAGES = ("read", "shape", "command")
+_WARM_MARGIN = 1e-4  # s: the last warming pass ends at least this long before the tick
+
 # how an episode ended (the first four as the env counts them)
 OUTCOMES = ("success", "collision", "timeout", "refused", "plan_failed", "stopped", "retreated")
 
@@ -195,6 +197,10 @@ class Task(Protocol):
 
     def judge(self, qpos: np.ndarray, step: int) -> tuple[float, float, float, bool]: ...
 
+    # observe and command once more on these inputs, results dropped (`Controller._warm`)
+    def warm(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, prev_action: np.ndarray,
+             step: int) -> None: ...
+
 
 Retreat = Callable[[np.ndarray, dict | None], "np.ndarray | None"]  # (q, obstacles) -> (T, nu) path home or None
 
@@ -219,7 +225,9 @@ class Controller:
         self.ticks = int(round(ticks))
         self.timing = Timing()
         self._next = 0.0  # the wall-clock time of the next servo tick
-        self._warm_args: tuple | None = None  # the last policy cycle's (obs, qpos, qvel, prev target, target)
+        self._warm_args: tuple | None = None  # the last policy cycle's inputs (`_warm`)
+        self._warm_cost = 0.0  # s: the last warming pass
+        self._warm_shaper = getattr(shaper, "warm", None)  # a shaper with a plan of its own to compute (Ruckig)
         self._t0 = 0.0
 
     # ------------------------------------------------------------- episodes
@@ -257,6 +265,10 @@ class Controller:
                 if step > 0:
                     reading = self._read(cycle)
                 read = time.perf_counter()
+                # the observation first: it measures the geometry at the reading
+                # (timed, as on a robot), which the outcome check then reads
+                obs = self.task.observe(reading.qpos, reading.qvel, cycle.target, cycle.action, step)
+                observed = time.perf_counter()
                 dist, world, own, success = self.task.judge(reading.qpos, step)
                 margins = [min(margins[0], world), min(margins[1], own)]
                 if world < 0 or own < 0 or success or step == self.task.episode_length:
@@ -264,7 +276,7 @@ class Controller:
                     if outcome == "collision":
                         self.robot.stop()
                     return Episode(outcome, step, dist, *margins, events, cycle.longest_hold)
-                self._policy_cycle(reading, cycle, step, events, start, read)
+                self._policy_cycle(reading, obs, cycle, step, events, (start, read, observed))
                 for tick in range(self.ticks - 1):
                     self._servo_tick(cycle, warm=tick == self.ticks - 2)
         except _Fault as fault:
@@ -301,13 +313,13 @@ class Controller:
             return "stopped"
 
     # --------------------------------------------------------------- cycles
-    def _policy_cycle(self, reading: JointState, cycle: _Cycle, step: int, events: list[Event],
-                      start: float, read: float) -> None:
-        """observe → infer → check → shape → command, on the period's first reading."""
+    def _policy_cycle(self, reading: JointState, obs: np.ndarray, cycle: _Cycle, step: int, events: list[Event],
+                      marks: tuple[float, float, float]) -> None:
+        """infer → check → shape → command, on the period's first reading and its observation;
+        `marks`: when the cycle started, the reading came and the observation was made."""
         now = time.perf_counter
-        t_judged = now()  # the outcome check in between is the evaluation's, not the robot's
-        obs = self.task.observe(reading.qpos, reading.qvel, cycle.target, cycle.action, step)
-        t_obs = now()
+        start, read, observed = marks
+        t_obs = now()  # the outcome check since the observation is the evaluation's, not the robot's
         prev = cycle.target
         action = self.policy(obs)
         t_inf = now()
@@ -326,14 +338,14 @@ class Controller:
         self.robot.command(setpoint)
         t_cmd = now()
         stages = self.timing.policy
-        for name, a, b in (("read", start, read), ("observe", t_judged, t_obs), ("infer", t_obs, t_inf),
+        for name, a, b in (("read", start, read), ("observe", read, observed), ("infer", t_obs, t_inf),
                            ("check", t_inf, t_check), ("shape", t_check, t_shape), ("command", t_shape, t_cmd)):
             stages[name].append(b - a)
-        stages["cycle"].append((read - start) + (t_cmd - t_judged))
+        stages["cycle"].append((observed - start) + (t_cmd - t_obs))
         self._warm_args = None
         if self.config.warm and (t_inf - t_obs) + (t_check - t_inf) < self.config.servo_dt / 4:
             qpos, qvel = self._commanded_state(reading)
-            self._warm_args = (obs, qpos, qvel, prev, cycle.target)
+            self._warm_args = (reading, obs, qpos, qvel, prev, cycle.target, cycle.action, step)
         if self.log is not None:
             self.log({"t": self._since(), "step": step, "qpos": reading.qpos.tolist(), "qvel": reading.qvel.tolist(),
                       "action": cycle.action.tolist(), "target": cycle.target.tolist(), "setpoint": setpoint.tolist()})
@@ -414,8 +426,13 @@ class Controller:
         if not self.config.realtime:
             return
         self._next += self.config.servo_dt
-        if warm and self._warm_args is not None and self._next - time.perf_counter() > self.config.servo_dt / 2:
-            self._warm()  # (`_warm_args` only where the last cycle's policy and checker took < a quarter tick)
+        if warm and self._warm_args is not None:  # (only where the last cycle's policy and checker took < 1/4 tick)
+            # warmed again and again until shortly before the tick: an idle
+            # millisecond already slows the next cycle on a shared host
+            while self._next - time.perf_counter() > 2 * self._warm_cost + _WARM_MARGIN:
+                t = time.perf_counter()
+                self._warm()
+                self._warm_cost = time.perf_counter() - t
         remaining = self._next - time.perf_counter()
         if remaining < 0:
             self.timing.misses[loop] += 1
@@ -427,15 +444,18 @@ class Controller:
             pass
 
     def _warm(self) -> None:
-        """The policy and the checker once on the last cycle's inputs, results
+        """The policy cycle's stages once on the last cycle's inputs, results
         dropped: between policy cycles the servo ticks and the host's other
-        work evict their code and constants from the caches, and the next
-        cycle would fetch them again from memory (on a shared 2-core VM that
-        made inference in the loop ~10x its cost in a tight loop). Both are
-        pure: nothing they return or keep changes."""
-        obs, qpos, qvel, prev, target = self._warm_args
+        work evict their code and data from the caches, and the next cycle
+        would fetch them again from memory (on a shared 2-core VM, after 4 ms
+        idle every stage ran 4-5x its cost in a tight loop, after 0.2 ms as
+        fast). Each is pure: nothing they return or keep changes."""
+        reading, obs, qpos, qvel, prev, target, action, step = self._warm_args
+        self.task.warm(reading.qpos, reading.qvel, target, action, step)
         self.policy(obs)
         self.checker.check(qpos, qvel, prev, target, self.task.obstacles)
+        if self._warm_shaper is not None:
+            self._warm_shaper(target)
 
     def _since(self) -> float:
         return time.perf_counter() - self._t0
