@@ -285,11 +285,10 @@ def test_a_realtime_priority_holds_for_the_episode_only(reach_env, open_scenes):
     assert seen and set(seen) == {os.SCHED_FIFO} and os.sched_getscheduler(0) == before
 
 
-def test_warming_runs_the_cycle_again_and_changes_nothing(reach_env, open_scenes):
-    """Paced, the wait before each policy cycle runs its stages (the task's
-    observation and command, the policy, the checker) on the last inputs
-    again and again; every commanded setpoint, the outcome and the events
-    stay the same."""
+def test_warming_runs_the_policy_again_and_changes_nothing(reach_env, open_scenes):
+    """Paced, the wait before each policy cycle runs the policy and the
+    checker on the last inputs once more; every commanded setpoint, the
+    outcome and the events stay the same."""
     from armjax.safety import SafetyChecker
 
     runs = {}
@@ -303,31 +302,9 @@ def test_warming_runs_the_cycle_again_and_changes_nothing(reach_env, open_scenes
         episode = _play(ctl, robot, open_scenes[0], policy)
         runs[warm] = (episode, len(seen), robot.trace().command)
         if warm:  # each warming call repeats the observation before it
-            assert sum(np.array_equal(a, b) for a, b in zip(seen, seen[1:])) > 2 * episode.steps
+            assert sum(np.array_equal(a, b) for a, b in zip(seen, seen[1:])) > episode.steps // 2
     (plain, n_plain, cmd_plain), (warmed, n_warmed, cmd_warmed) = runs[False], runs[True]
-    assert n_warmed > 3 * n_plain
+    assert n_warmed > n_plain
     assert warmed.outcome == plain.outcome == "success"
     assert [e.kind for e in warmed.events] == [e.kind for e in plain.events]
     np.testing.assert_array_equal(cmd_warmed, cmd_plain)
-
-
-def test_warming_the_shaper_leaves_its_setpoints_as_they_were(reach_env):
-    """Ruckig's plan computed for other targets between two set_target calls
-    changes no setpoint the shaper gives."""
-    from armjax.deploy.shaping import ShapingConfig, make_shaper
-
-    rng = np.random.default_rng(0)
-    targets = np.cumsum(rng.uniform(-0.03, 0.03, (30, reach_env.action_size)), axis=0)
-    streams = []
-    for warm in (False, True):
-        shaper = make_shaper(ShapingConfig(), reach_env.velocity_limits, 0.002)
-        shaper.reset(np.zeros(reach_env.action_size))
-        points = []
-        for q in targets:
-            shaper.set_target(q)
-            for _ in range(10):
-                points.append(shaper.next())
-                if warm:
-                    shaper.warm(q + rng.uniform(-0.2, 0.2, q.shape))
-        streams.append(np.stack(points))
-    np.testing.assert_array_equal(streams[0], streams[1])

@@ -37,8 +37,6 @@ from armjax.deploy.robot import JointState, RobotInterface
 
 POLICY_STAGES = ("read", "observe", "infer", "check", "shape", "command")
 SERVO_STAGES = ("read", "shape", "command")
-_WARM_MARGIN = 1e-4  # s: the last warming pass ends at least this long before the tick
-
 # how an episode ended (the first four as the env counts them)
 OUTCOMES = ("success", "collision", "timeout", "refused", "plan_failed", "stopped", "retreated")
 
@@ -197,10 +195,6 @@ class Task(Protocol):
 
     def judge(self, qpos: np.ndarray, step: int) -> tuple[float, float, float, bool]: ...
 
-    # observe and command once more on these inputs, results dropped (`Controller._warm`)
-    def warm(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, prev_action: np.ndarray,
-             step: int) -> None: ...
-
 
 Retreat = Callable[[np.ndarray, dict | None], "np.ndarray | None"]  # (q, obstacles) -> (T, nu) path home or None
 
@@ -225,9 +219,7 @@ class Controller:
         self.ticks = int(round(ticks))
         self.timing = Timing()
         self._next = 0.0  # the wall-clock time of the next servo tick
-        self._warm_args: tuple | None = None  # the last policy cycle's inputs (`_warm`)
-        self._warm_cost = 0.0  # s: the last warming pass
-        self._warm_shaper = getattr(shaper, "warm", None)  # a shaper with a plan of its own to compute (Ruckig)
+        self._warm_args: tuple | None = None  # the last policy cycle's (obs, qpos, qvel, prev target, target)
         self._t0 = 0.0
 
     # ------------------------------------------------------------- episodes
@@ -345,7 +337,7 @@ class Controller:
         self._warm_args = None
         if self.config.warm and (t_inf - t_obs) + (t_check - t_inf) < self.config.servo_dt / 4:
             qpos, qvel = self._commanded_state(reading)
-            self._warm_args = (reading, obs, qpos, qvel, prev, cycle.target, cycle.action, step)
+            self._warm_args = (obs, qpos, qvel, prev, cycle.target)
         if self.log is not None:
             self.log({"t": self._since(), "step": step, "qpos": reading.qpos.tolist(), "qvel": reading.qvel.tolist(),
                       "action": cycle.action.tolist(), "target": cycle.target.tolist(), "setpoint": setpoint.tolist()})
@@ -426,13 +418,8 @@ class Controller:
         if not self.config.realtime:
             return
         self._next += self.config.servo_dt
-        if warm and self._warm_args is not None:  # (only where the last cycle's policy and checker took < 1/4 tick)
-            # warmed again and again until shortly before the tick: an idle
-            # millisecond already slows the next cycle on a shared host
-            while self._next - time.perf_counter() > 2 * self._warm_cost + _WARM_MARGIN:
-                t = time.perf_counter()
-                self._warm()
-                self._warm_cost = time.perf_counter() - t
+        if warm and self._warm_args is not None and self._next - time.perf_counter() > self.config.servo_dt / 2:
+            self._warm()  # (`_warm_args` only where the last cycle's policy and checker took < a quarter tick)
         remaining = self._next - time.perf_counter()
         if remaining < 0:
             self.timing.misses[loop] += 1
@@ -444,18 +431,15 @@ class Controller:
             pass
 
     def _warm(self) -> None:
-        """The policy cycle's stages once on the last cycle's inputs, results
+        """The policy and the checker once on the last cycle's inputs, results
         dropped: between policy cycles the servo ticks and the host's other
-        work evict their code and data from the caches, and the next cycle
-        would fetch them again from memory (on a shared 2-core VM, after 4 ms
-        idle every stage ran 4-5x its cost in a tight loop, after 0.2 ms as
-        fast). Each is pure: nothing they return or keep changes."""
-        reading, obs, qpos, qvel, prev, target, action, step = self._warm_args
-        self.task.warm(reading.qpos, reading.qvel, target, action, step)
+        work evict their code and constants from the caches, and the next
+        cycle would fetch them again from memory (on a shared 2-core VM that
+        made inference in the loop ~10x its cost in a tight loop). Both are
+        pure: nothing they return or keep changes."""
+        obs, qpos, qvel, prev, target = self._warm_args
         self.policy(obs)
         self.checker.check(qpos, qvel, prev, target, self.task.obstacles)
-        if self._warm_shaper is not None:
-            self._warm_shaper(target)
 
     def _since(self) -> float:
         return time.perf_counter() - self._t0

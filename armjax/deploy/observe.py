@@ -154,7 +154,6 @@ class TaskModel:
         self.layout = env.observation_layout
         self.frame_size = max(s.stop for s in self.layout.values())
         self._frames = np.zeros((self.history, self.frame_size), np.float32)  # newest first
-        self._scratch = np.zeros(self.frame_size, np.float32)  # `warm`'s frame
         self.tracking = getattr(env, "bank", None) is not None  # a task that follows a plan (`ArmTrack`)
         self.track = c.track if self.tracking else None
         if self.tracking and planner is None:
@@ -242,39 +241,25 @@ class TaskModel:
     def observe(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, prev_action: np.ndarray,
                 step: int) -> np.ndarray:
         """The policy's observation, as `ArmReach` builds it (newest frame first): one compiled call
-        (`armjax.deploy.kernels.observe`) on the geometry at `qpos` (measured once a reading:
-        the outcome check reads it too)."""
-        frames = self._frames
+        (`armjax.deploy.kernels.observe`) on the geometry the outcome check measured."""
+        q = np.asarray(qpos, np.float64)
+        m = self._measure(q)
+        empty, frames = self._empty, self._frames
+        link_slot = m.link_slot if self._obstacle_obs else empty[0]
+        centres, used = (self._centres, self._used) if self._obstacle_obs else (empty[1], empty[2])
         if self.history > 1:
             frames[1:] = frames[:-1]  # the oldest frame out
-        self._frame(frames[0], qpos, qvel, ctrl, prev_action, step)
+        kernels.observe(frames[0], self._static, self._at, q, np.asarray(qvel, np.float64),
+                        np.asarray(prev_action, np.float64), m.ee, self._target, self._mid_half,
+                        self._scalars, link_slot, centres, used, m.self_pairs,
+                        self._plan if self.tracking else empty[3], self._lookahead, self.step_size,
+                        np.asarray(ctrl, np.float64), step)
         if self.history == 1:
             return frames[0].copy()
         if self._fresh:  # the env starts an episode's history with copies of its first frame
             self._fresh = False
             frames[1:] = frames[0]
         return frames.ravel().copy()
-
-    def _frame(self, out: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray,
-               prev_action: np.ndarray, step: int) -> None:
-        q = np.asarray(qpos, np.float64)
-        m, empty = self._measure(q), self._empty
-        link_slot = m.link_slot if self._obstacle_obs else empty[0]
-        centres, used = (self._centres, self._used) if self._obstacle_obs else (empty[1], empty[2])
-        kernels.observe(out, self._static, self._at, q, np.asarray(qvel, np.float64),
-                        np.asarray(prev_action, np.float64), m.ee, self._target, self._mid_half,
-                        self._scalars, link_slot, centres, used, m.self_pairs,
-                        self._plan if self.tracking else empty[3], self._lookahead, self.step_size,
-                        np.asarray(ctrl, np.float64), step)
-
-    def warm(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray, prev_action: np.ndarray,
-             step: int) -> None:
-        """`observe` and `command` once more on these inputs, results dropped
-        (`Controller._warm`): the geometry measured anew, the frame written
-        to a scratch row; nothing the next cycle reads changes."""
-        self.geometry.measure(np.asarray(qpos, np.float64), self._scene.obstacles)
-        self._frame(self._scratch, qpos, qvel, ctrl, prev_action, step)
-        self.command(ctrl, prev_action, step)
 
     def _measure(self, qpos: np.ndarray) -> Measure:
         """The geometry at `qpos`, once per reading: the outcome check and the observation share it."""

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
-from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError, Trajectory
+from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError
 
 SHAPERS = ("ruckig", "exponential", "none")
 _WORKING, _FINISHED = Result.Working, Result.Finished  # read once: a pybind11 enum's attribute costs a lookup
@@ -138,9 +138,6 @@ class RuckigShaper:
         self._in.max_velocity = self.max_velocity.tolist()
         self._in.max_acceleration = self.max_acceleration.tolist()
         self._in.max_jerk = self.max_jerk.tolist()
-        self._warm_in, self._warm_trajectory = InputParameter(nu), Trajectory(nu)
-        self._warm_in.max_velocity, self._warm_in.max_acceleration, self._warm_in.max_jerk = (
-            self._in.max_velocity, self._in.max_acceleration, self._in.max_jerk)
         self._pending: np.ndarray | None = None
         self.reset(np.zeros(nu))
 
@@ -181,20 +178,6 @@ class RuckigShaper:
                 return self._coast()
             self._plan(self._target, np.zeros(self.nu), None)  # the stream stopped: brake, back to its last target
         return self._update()
-
-    def warm(self, q: np.ndarray) -> None:
-        """The plan `set_target(q)` would make, computed into a scratch
-        trajectory and dropped (`Controller._warm`): Ruckig's calculator runs
-        on this shaper's own state; the shaper's state and its next setpoint
-        stay as they are."""
-        i, w = self._in, self._warm_in
-        w.current_position, w.current_velocity = i.current_position, i.current_velocity
-        w.current_acceleration, w.minimum_duration = i.current_acceleration, i.minimum_duration
-        w.target_position, w.target_velocity = np.asarray(q, np.float64).tolist(), i.target_velocity
-        try:
-            self._otg.calculate(w, self._warm_trajectory)
-        except RuckigError:  # a plan the real call would relax; warming needs none
-            pass
 
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
