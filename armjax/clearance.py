@@ -16,6 +16,8 @@ Kernels, over a batch of configurations:
   of `geometry.segment_segment_distance` (s from the unconstrained solution,
   t for it, s again for the clamped t);
 * `arm_margins`: the safety checker's three margins from both;
+* `measure`: the task model's geometry of a configuration in one call (the
+  site, the table clearance and every pair's gap);
 * `command_clear`: the safety checker's common case in one call: whether a
   command passes every rule untouched (all finite, inside every joint
   interval, every margin of the whole step above its threshold);
@@ -35,12 +37,12 @@ import numpy as np
 def _kernels() -> tuple:
     from armjax import clearance_numba as k
 
-    return k.chain_points, k.segment_gaps, k.arm_margins, k.command_clear, k.space_ladder
+    return k.chain_points, k.segment_gaps, k.arm_margins, k.command_clear, k.space_ladder, k.measure
 
 
 def compiled() -> tuple:
-    """The kernels themselves (chain_points, segment_gaps, arm_margins, command_clear, space_ladder), for other
-    compiled code to call; their arguments as the wrappers below, outputs last."""
+    """The kernels themselves (chain_points, segment_gaps, arm_margins, command_clear, space_ladder,
+    measure), for other compiled code to call; their arguments as the wrappers below, outputs last."""
     return _kernels()
 
 
@@ -104,3 +106,16 @@ def space_ladder(prev: np.ndarray, x: np.ndarray, fractions: np.ndarray, holds: 
     _kernels()[4](prev, x, fractions, holds, thresholds, chain, box_low, box_high, table_index, table_offset,
                   obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, split, whole, target, fired)
     return target, fired
+
+
+def measure(q: np.ndarray, chain: tuple, n: int, obstacle_start: np.ndarray, obstacle_dir: np.ndarray,
+            pair_i: np.ndarray, pair_j: np.ndarray, pair_radius: np.ndarray,
+            table_offset: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(site (k, 3), table clearance (k,), gaps (k, pairs)) of configurations q (k, nq):
+    `chain_points` then `segment_gaps` (n arm capsules), the table clearance the
+    least over the capsules of their lower end's height less `table_offset`."""
+    k = q.shape[0]
+    ee, table, gaps = np.empty((k, 3)), np.empty(k), np.empty((k, pair_i.shape[0]))
+    _kernels()[5](q, chain, n, obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, table_offset, ee, table,
+                  gaps)
+    return ee, table, gaps

@@ -167,3 +167,22 @@ def space_ladder(prev, x, fractions, holds, thresholds, chain, box_low, box_high
                         break
             cur = nxt
     target[:] = cands[cur]
+
+
+@njit
+def measure(q, chain, n, obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, table_offset, ee, table, gaps):
+    # `deploy.observe.NumpyGeometry.measure` in one call: the site, the table
+    # clearance (each capsule's lower end less its offset, the least of them)
+    # and every pair's gap, for configurations q (k, nq)
+    angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot = chain
+    points = np.empty((q.shape[0], point_slot.shape[0], 3))
+    chain_points(q, angle_index, angle_shift, joint_parent, constant, linear, frame_points, point_slot, points)
+    segment_gaps(points, n, obstacle_start, obstacle_dir, pair_i, pair_j, pair_radius, gaps)
+    site = point_slot.shape[0] - 1
+    for c in range(q.shape[0]):
+        for r in range(3):
+            ee[c, r] = points[c, site, r]
+        low = np.inf
+        for i in range(n):
+            low = min(low, min(points[c, i, 2], points[c, n + i, 2]) - table_offset[i])
+        table[c] = low

@@ -63,6 +63,7 @@ class NumpyGeometry:
         checked = np.asarray(env.scene.table_checked, bool) & bool(env.config.table_collision)
         self.table_offset = np.where(checked, self.radius + env.config.table_height, -np.inf)
         self._static: dict[int, tuple] = {}  # id(obstacles) -> (obstacles, segments)
+        self._chain = self.chain.kernel_args
         # the compiled kernels compile at their first call: here, not inside the control loop
         self.measure(np.zeros(env.model.nq), None)
 
@@ -95,14 +96,14 @@ class NumpyGeometry:
     def measure(self, qpos: np.ndarray, obstacles: dict | None) -> Measure:
         q = np.asarray(qpos, np.float64)
         lead, links = q.shape[:-1], len(self.radius)
-        pts = self.chain.points_world(q.reshape(-1, q.shape[-1]))
         start, direction, first, second, radii = self._segments(obstacles)
-        gap = clearance.segment_gaps(pts, links, start, direction, first, second, radii).reshape(lead + (-1,))
-        pts = pts.reshape(lead + pts.shape[1:])
+        # one compiled call: in the robot's cycle each NumPy call costs microseconds
+        ee, table, gap = clearance.measure(np.ascontiguousarray(q.reshape(-1, q.shape[-1])), self._chain, links,
+                                           start, direction, first, second, radii, self.table_offset)
         self_pairs = len(self.pair_i)
-        link_slot = None if obstacles is None else gap[..., self_pairs:].reshape(lead + (links, -1))
-        table = (np.minimum(pts[..., :links, 2], pts[..., links:2 * links, 2]) - self.table_offset).min(axis=-1)
-        return Measure(pts[..., -1, :], link_slot, table, gap[..., :self_pairs])
+        link_slot = None if obstacles is None else gap[:, self_pairs:].reshape(lead + (links, -1))
+        own = gap[:, :self_pairs].reshape(lead + (-1,))
+        return Measure(ee.reshape(lead + (3,)), link_slot, table.reshape(lead), own)
 
 
 @dataclasses.dataclass(frozen=True)
