@@ -31,9 +31,12 @@ once, they are cached on disk next to it where it is writable.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
+@functools.cache  # one import and tuple, not one a call inside the robot's cycle
 def _kernels() -> tuple:
     from armjax import clearance_numba as k
 

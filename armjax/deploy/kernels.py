@@ -15,6 +15,8 @@ once, they are cached on disk next to it where it is writable.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -30,6 +32,7 @@ def frame_offsets(layout: dict[str, slice]) -> np.ndarray:
     return np.asarray([layout[f].start if f in layout else -1 for f in FEATURES], np.int64)
 
 
+@functools.cache  # one import and tuple, not one a call inside the robot's cycle
 def _kernels() -> tuple:
     from armjax.deploy import kernels_numba as k
 
