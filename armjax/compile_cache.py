@@ -31,7 +31,7 @@ from jax import export
 
 from armjax.rundir import write_atomic
 
-__all__ = ["enable_compile_cache", "Traced", "trace", "code_fingerprint", "PROGRAMS"]
+__all__ = ["enable_compile_cache", "Traced", "trace", "jitted", "code_fingerprint", "PROGRAMS"]
 
 PROGRAMS = "armjax-programs"  # the traced programs' folder, inside the compile cache's
 # what a trace reads besides the code and its arguments: the libraries that
@@ -75,16 +75,8 @@ class Traced:
     def compile(self) -> Callable[..., Any]:
         """The compiled program (from the persistent cache where it is there),
         called with the same pytrees as the traced function."""
-        n = len(self.exported.in_avals)
-        exported = self.exported
-
-        def program(*xs: Any) -> Any:
-            return exported.call(*xs)
-
-        program.__name__ = self.name
-        jitted = jax.jit(program, donate_argnums=tuple(range(n)) if self.donate else (),
-                         compiler_options=self.compiler_options)
-        program = jitted.lower(*self.exported.in_avals).compile()
+        program = _named_jit(self.exported.call, self.name, len(self.exported.in_avals), self.donate,
+                             self.compiler_options).lower(*self.exported.in_avals).compile()
         in_tree, out_tree = self.in_tree, self.out_tree
 
         def call(*args: Any) -> Any:
@@ -124,7 +116,7 @@ def trace(fn: Callable[..., Any], args: tuple, *, name: str, key: str | None = N
             raise
         first = str(e).strip().splitlines()[0]
         print(f"warning: program {name} cannot be kept ({first}); it is traced on every start", file=sys.stderr)
-        return _jitted(fn, args, **options)
+        return jitted(fn, args, **options)
     traced = Traced(exported, in_tree, trees["out"], **options)
     _store(path, traced)
     return traced
@@ -143,20 +135,27 @@ class _Jitted:
         return self.lowered.compile()
 
 
-def _jitted(fn: Callable[..., Any], args: tuple, name: str, donate: bool, compiler_options: dict | None) -> _Jitted:
-    def program(*a: Any) -> Any:
-        return fn(*a)
+def jitted(fn: Callable[..., Any], args: tuple, *, name: str, donate: bool = False,
+           compiler_options: dict | None = None) -> _Jitted:
+    """`fn(*args)` lowered by `jax.jit`, nothing exported or kept: `trace`'s
+    fallback, with the same calls (`.compile()`, `.out_shapes()`)."""
+    return _Jitted(_named_jit(fn, name, len(args), donate, compiler_options).lower(*args))
+
+
+def _named_jit(fn: Callable[..., Any], name: str, n_args: int, donate: bool, compiler_options: dict | None) -> Any:
+    """`jax.jit` of `fn` under `name` (XLA's module jit_<name>), every argument donated where `donate`."""
+    def program(*xs: Any) -> Any:
+        return fn(*xs)
 
     program.__name__ = name
-    donated = tuple(range(len(args))) if donate else ()
-    return _Jitted(jax.jit(program, donate_argnums=donated, compiler_options=compiler_options).lower(*args))
+    return jax.jit(program, donate_argnums=tuple(range(n_args)) if donate else (), compiler_options=compiler_options)
 
 
 def code_fingerprint() -> str:
     """A digest of what every trace reads besides its settings: armjax's
     source, the library versions, the trace-time JAX flags and the backend."""
     h = hashlib.sha256(_sources())
-    h.update(repr([sys.version, [_version(n) for n in _LIBRARIES], [getattr(jax.config, f) for f in _TRACE_FLAGS],
+    h.update(repr([sys.version, _versions(), [getattr(jax.config, f) for f in _TRACE_FLAGS],
                    jax.default_backend()]).encode())
     return h.hexdigest()
 
@@ -171,11 +170,16 @@ def _sources() -> bytes:
     return h.digest()
 
 
-def _version(name: str) -> str | None:
-    try:
-        return importlib.metadata.version(name)
-    except importlib.metadata.PackageNotFoundError:
-        return None
+@functools.cache
+def _versions() -> tuple[str | None, ...]:
+    """The libraries' versions, read once per process (each start reads them per program)."""
+    out = []
+    for name in _LIBRARIES:
+        try:
+            out.append(importlib.metadata.version(name))
+        except importlib.metadata.PackageNotFoundError:
+            out.append(None)
+    return tuple(out)
 
 
 def _path(folder: str | None, key: str | None, name: str) -> Path | None:

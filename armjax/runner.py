@@ -36,10 +36,10 @@ import numpy as np
 from jax.experimental import multihost_utils
 
 from armjax import artifacts, checkpoint, parallel, rundir
-from armjax.compile_cache import enable_compile_cache, trace
+from armjax.compile_cache import enable_compile_cache, jitted, trace
 from armjax.config import TrainConfig, build, to_dict
 from armjax.envs.base import Env
-from armjax.evaluate import evaluate, evaluation, evaluation_options, jit_evaluation
+from armjax.evaluate import evaluate, evaluation, evaluation_options
 from armjax.ppo import Trainer, TrainState
 from armjax.render import render_policy_video
 from armjax.spaces.base import ActionSpace
@@ -298,11 +298,8 @@ def _model_key(env: Env) -> str:
 
 def trace_init(trainer: Trainer, key: jax.Array, store: dict | None) -> tuple[Callable[[], Any], Any]:
     """(a call that lowers `init`, the training state's shapes)."""
-    if store is None:
-        traced = jax.jit(trainer.init).trace(key)
-        return traced.lower, traced.out_info
-    exported = trace(trainer.init, (key,), name="init", **store)
-    return lambda: exported, exported.out_shapes()
+    program = _trace(trainer.init, (key,), store, name="init")
+    return lambda: program, program.out_shapes()
 
 
 def lowerings(env: Env, trainer: Trainer, cfg: TrainConfig, shapes: Any, chunk: int,
@@ -312,16 +309,16 @@ def lowerings(env: Env, trainer: Trainer, cfg: TrainConfig, shapes: Any, chunk: 
     (`store`: `trace_store`'s); what it returns has `.compile()`."""
     # the evaluation runs on one device, from host copies of the (replicated) policy
     policy = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (shapes.params, shapes.obs_stats))
-    if store is None:
-        evaluate = jit_evaluation(env, trainer, cfg.eval_episodes)
-        iterate = jax.jit(trainer.iterate, static_argnums=1, donate_argnums=0)
-        return {"evaluate": lambda: evaluate.lower(*policy, _eval_key(cfg)),
-                "iterate": lambda: iterate.lower(shapes, chunk)}
     run = evaluation(env, trainer, cfg.eval_episodes)
-    return {"evaluate": lambda: trace(run, (*policy, _eval_key(cfg)), name="evaluate",
-                                      compiler_options=evaluation_options(), **store),
-            "iterate": lambda: trace(lambda state: trainer.iterate(state, chunk), (shapes,), name="iterate",
-                                     donate=True, **store)}
+    return {"evaluate": lambda: _trace(run, (*policy, _eval_key(cfg)), store, name="evaluate",
+                                       compiler_options=evaluation_options()),
+            "iterate": lambda: _trace(lambda state: trainer.iterate(state, chunk), (shapes,), store,
+                                      name="iterate", donate=True)}
+
+
+def _trace(fn: Callable[..., Any], args: tuple, store: dict | None, **options: Any) -> Any:
+    """`compile_cache.trace` with `store`'s folder and key; `jax.jit` alone where `store` is None."""
+    return jitted(fn, args, **options) if store is None else trace(fn, args, **options, **store)
 
 
 def _eval_key(cfg: TrainConfig) -> jax.Array:
