@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from armjax import scenes
+from armjax import envs, scenes
 from armjax.safety import RULES, Verdict
 from armjax.deploy.controller import Controller, ControllerConfig
 from armjax.deploy.observe import Scene, TaskModel, scenes_from_states
@@ -80,7 +80,17 @@ def _play(ctl, robot, scene, policy=None):
 
 def test_task_model_is_the_env_twin(obstacle_env, held):
     """Observation, commands and outcome equal the env's along random-action episodes."""
-    env = obstacle_env
+    _twin(obstacle_env, held)
+
+
+def test_task_model_is_the_env_twin_for_an_arm_whose_joints_turn_twice():
+    """The UR5e's ±2π joints add (sin, cos) features; the robot side computes them alike."""
+    env = envs.make("arm_reach_workspace", robot="ur5e", physics="mujoco")
+    assert "qpos_turn" in env.observation_layout and len(env.turns) == 5  # all but the ±π elbow
+    _twin(env, scenes.scene_set(env, 3))
+
+
+def _twin(env, held):
     task = TaskModel(env)
     step = jax.jit(env.step_episode)
     rng = np.random.default_rng(0)

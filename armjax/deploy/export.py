@@ -418,6 +418,7 @@ FEATURES: dict[str, tuple[str, str]] = {
     "distance": ("derived", "|target - ee| / workspace_radius"),
     "prev_action": ("policy", "the action this policy returned at the previous control step (zeros at the start)"),
     "to_target_fine": ("derived", "tanh((target - ee) / target_fine_scale), elementwise"),
+    "qpos_turn": ("joints", "(sin q, cos q) of each joint whose range spans more than a full turn, in joint order"),
     "obstacle_position": ("task", "per obstacle slot (slot-major, xyz): centre - ee (m) / workspace_radius; "
                                   "zeros for an empty slot"),
     "obstacle_half_axis": ("task", "per slot (slot-major, xyz): box half-extents or capsule half-axis (m) / "

@@ -22,7 +22,7 @@ import numpy as np
 
 # where each feature starts in the frame (`frame_offsets`); -1: not in this task's observation
 FEATURES = ("qpos", "qvel", "ee", "to_target", "distance", "prev_action", "to_target_fine", "obstacle_position",
-            "nearest_obstacle", "clearance", "link_clearance", "self_clearance", "plan", "plan_left")
+            "nearest_obstacle", "clearance", "link_clearance", "self_clearance", "plan", "plan_left", "qpos_turn")
 # the scalars `observe` takes, in `scalars`' order
 SCALARS = ("radius", "velocity_obs_scale", "target_fine_scale", "clearance_obs_scale")
 

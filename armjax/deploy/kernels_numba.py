@@ -36,6 +36,12 @@ def _base(out, at, q, qvel, prev_action, ee, target, mid_half, s):
     out[at[4]] = np.sqrt(sq) / r
     for a in range(prev_action.shape[0]):
         out[at[5] + a] = prev_action[a]
+    if at[14] >= 0:  # (sin, cos) of each joint whose range spans more than a turn, as `turn_joints`
+        k = at[14]
+        for a in range(mid_half.shape[1]):
+            if 2.0 * mid_half[1, a] > 2.0 * np.pi * 1.01:  # observation.TURN
+                out[k], out[k + 1] = np.sin(q[a]), np.cos(q[a])
+                k += 2
 
 
 @njit

@@ -192,6 +192,9 @@ class ReachConfig:
     # m; > 0 adds tanh(end-effector→target / scale): the same vector at a
     # centimetre scale, where the workspace-scaled one is nearly zero
     target_fine_scale: float = 0.0
+    # observe (sin q, cos q) of each joint whose range spans more than a full
+    # turn (a UR's ±2π): q and q ± 2π are one pose
+    turn_obs: bool = True
     joint_limit_fraction: float = 0.95
     table_height: float = 0.0
     table_collision: bool = True

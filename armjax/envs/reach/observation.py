@@ -12,16 +12,33 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from armjax.envs.reach.config import ReachConfig
 
 
-def feature_sizes(config: ReachConfig, nu: int) -> dict[str, int]:
+TURN = 2 * np.pi * 1.01  # rad: a joint range beyond this has two angles for some poses
+
+
+def turn_joints(config: ReachConfig, low: jax.Array, high: jax.Array) -> np.ndarray:
+    """The joints whose range spans more than a full turn (`config.turn_obs`):
+    there q and q ± 2π are one pose, which the [-1, 1] angle alone does not
+    show, so their sine and cosine are observed too. "More than" by 1 %: a
+    ±π joint written as ±3.1416 spans a turn only to its rounding."""
+    if not config.turn_obs:
+        return np.zeros(0, np.intp)
+    return np.flatnonzero(np.asarray(high, np.float64) - np.asarray(low, np.float64) > TURN)
+
+
+def feature_sizes(config: ReachConfig, nu: int, turns: int = 0) -> dict[str, int]:
     """The core's feature name → size of one frame, in frame order (the
-    task's parts add theirs after these: obstacles, self clearances, plan)."""
+    task's parts add theirs after these: obstacles, self clearances, plan);
+    `turns`: how many `turn_joints`."""
     sizes = {"qpos": nu, "qvel": nu, "ee": 3, "target": 3, "to_target": 3, "distance": 1, "prev_action": nu}
     if config.target_fine_scale > 0:
         sizes["to_target_fine"] = 3
+    if turns:
+        sizes["qpos_turn"] = 2 * turns
     return sizes
 
 
@@ -36,10 +53,11 @@ def layout(sizes: dict[str, int]) -> dict[str, slice]:
 
 def features(
     config: ReachConfig, radius: float, mid: jax.Array, half_range: jax.Array, qpos: jax.Array,
-    qvel: jax.Array, ee: jax.Array, target: jax.Array, prev_action: jax.Array,
+    qvel: jax.Array, ee: jax.Array, target: jax.Array, prev_action: jax.Array, turns: np.ndarray,
 ) -> list[jax.Array]:
     """The arm and target features: every position in workspace radii, joint
-    angles in [-1, 1] over their range, velocities squashed by tanh."""
+    angles in [-1, 1] over their range (and (sin, cos) of each of `turns`),
+    velocities squashed by tanh."""
     to_target = target - ee
     parts = [
         (qpos - mid) / half_range,
@@ -52,4 +70,6 @@ def features(
     ]
     if config.target_fine_scale > 0:
         parts.append(jnp.tanh(to_target / config.target_fine_scale))
+    if turns.size:
+        parts.append(jnp.stack([jnp.sin(qpos[turns]), jnp.cos(qpos[turns])], axis=-1).ravel())
     return parts
