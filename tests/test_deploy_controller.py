@@ -85,7 +85,7 @@ def test_task_model_is_the_env_twin(obstacle_env, held):
 
 def test_task_model_is_the_env_twin_for_an_arm_whose_joints_turn_twice():
     """The UR5e's ±2π joints add (sin, cos) features; the robot side computes them alike."""
-    env = envs.make("arm_reach_workspace", robot="ur5e", physics="mujoco")
+    env = envs.make("arm_reach_workspace", robot="ur5e", physics="mujoco", turn_obs=True)
     assert "qpos_turn" in env.observation_layout and len(env.turns) == 5  # all but the ±π elbow
     _twin(env, scenes.scene_set(env, 3))
 

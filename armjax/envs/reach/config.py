@@ -193,8 +193,10 @@ class ReachConfig:
     # centimetre scale, where the workspace-scaled one is nearly zero
     target_fine_scale: float = 0.0
     # observe (sin q, cos q) of each joint whose range spans more than a full
-    # turn (a UR's ±2π): q and q ± 2π are one pose
-    turn_obs: bool = True
+    # turn (a UR's ±2π): q and q ± 2π are one pose. Off by default: on
+    # arm_reach (starts near home) the normalised cosines of nearly still
+    # angles cost the UR5e 7 points (benchmarks/results/choices.md)
+    turn_obs: bool = False
     joint_limit_fraction: float = 0.95
     table_height: float = 0.0
     table_collision: bool = True
