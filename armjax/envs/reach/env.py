@@ -48,8 +48,9 @@ class ArmReach(ArmWorld):
         self.reward_terms = (_CORE_TERMS + self.obstacles.terms_on + self.self_collision.terms_on
                              + self.success.terms_on + horizon + self.plan.terms_on)
         self.turns = observation.turn_joints(c, self.joint_low, self.joint_high)
-        sizes = {**observation.feature_sizes(c, nu, len(self.turns)), **self.obstacles.sizes(len(self.chain.capsule_body)),
-                 **self.self_collision.sizes(), **self.plan.sizes(nu)}
+        sizes = {**observation.feature_sizes(c, nu, len(self.turns)),
+                 **self.obstacles.sizes(len(self.chain.capsule_body)), **self.self_collision.sizes(),
+                 **self.plan.sizes(nu)}
         self.observation_layout = observation.layout(sizes)
         self.frame_size = sum(sizes.values())
 
