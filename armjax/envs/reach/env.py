@@ -47,10 +47,8 @@ class ArmReach(ArmWorld):
         horizon = ("collision_horizon",) if scales["collision_horizon"] else ()
         self.reward_terms = (_CORE_TERMS + self.obstacles.terms_on + self.self_collision.terms_on
                              + self.success.terms_on + horizon + self.plan.terms_on)
-        self.turns = observation.turn_joints(c, self.joint_low, self.joint_high)
-        sizes = {**observation.feature_sizes(c, nu, len(self.turns)),
-                 **self.obstacles.sizes(len(self.chain.capsule_body)), **self.self_collision.sizes(),
-                 **self.plan.sizes(nu)}
+        sizes = {**observation.feature_sizes(c, nu, self.turns), **self.obstacles.sizes(len(self.chain.capsule_body)),
+                 **self.self_collision.sizes(), **self.plan.sizes(nu)}
         self.observation_layout = observation.layout(sizes)
         self.frame_size = sum(sizes.values())
 
@@ -119,10 +117,9 @@ class ArmReach(ArmWorld):
         geo = {"ee": ee, "dist": jnp.linalg.norm(info["target"] - ee), "table": self.scene.table_clearance(caps),
                **self._clearances(caps, info.get("obstacles"))}
         qpos, qvel, target, obstacles, ee, seen = self.sim_to_real.sense(noise_key, phys, info, geo, self._sensed)
-        mid, half_range = (self.joint_high + self.joint_low) / 2, (self.joint_high - self.joint_low) / 2
         r = self.workspace_radius
-        parts = observation.features(self.config, r, mid, half_range, qpos, qvel, ee, target, info["prev_action"],
-                                     self.turns)
+        parts = observation.features(self.config, r, (self.joint_low, self.joint_high, self.turns), qpos, qvel, ee,
+                                     target, info["prev_action"])
         parts += self.obstacles.features(r, ee, obstacles, seen) + self.self_collision.features(seen)
         parts += self.plan.features(info, phys.ctrl)  # info["step"]: the step this observation is for
         return jnp.concatenate(parts).astype(jnp.float32), geo

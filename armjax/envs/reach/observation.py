@@ -30,15 +30,15 @@ def turn_joints(config: ReachConfig, low: jax.Array, high: jax.Array) -> np.ndar
     return np.flatnonzero(np.asarray(high, np.float64) - np.asarray(low, np.float64) > TURN)
 
 
-def feature_sizes(config: ReachConfig, nu: int, turns: int = 0) -> dict[str, int]:
+def feature_sizes(config: ReachConfig, nu: int, turns: np.ndarray) -> dict[str, int]:
     """The core's feature name → size of one frame, in frame order (the
     task's parts add theirs after these: obstacles, self clearances, plan);
-    `turns`: how many `turn_joints`."""
+    `turns`: the `turn_joints`."""
     sizes = {"qpos": nu, "qvel": nu, "ee": 3, "target": 3, "to_target": 3, "distance": 1, "prev_action": nu}
     if config.target_fine_scale > 0:
         sizes["to_target_fine"] = 3
-    if turns:
-        sizes["qpos_turn"] = 2 * turns
+    if turns.size:
+        sizes["qpos_turn"] = 2 * turns.size
     return sizes
 
 
@@ -52,12 +52,14 @@ def layout(sizes: dict[str, int]) -> dict[str, slice]:
 
 
 def features(
-    config: ReachConfig, radius: float, mid: jax.Array, half_range: jax.Array, qpos: jax.Array,
-    qvel: jax.Array, ee: jax.Array, target: jax.Array, prev_action: jax.Array, turns: np.ndarray,
+    config: ReachConfig, radius: float, joints: tuple[jax.Array, jax.Array, np.ndarray], qpos: jax.Array,
+    qvel: jax.Array, ee: jax.Array, target: jax.Array, prev_action: jax.Array,
 ) -> list[jax.Array]:
     """The arm and target features: every position in workspace radii, joint
-    angles in [-1, 1] over their range (and (sin, cos) of each of `turns`),
-    velocities squashed by tanh."""
+    angles in [-1, 1] over their range (`joints`: low, high and the
+    `turn_joints`, whose (sin, cos) follow), velocities squashed by tanh."""
+    low, high, turns = joints
+    mid, half_range = (high + low) / 2, (high - low) / 2
     to_target = target - ee
     parts = [
         (qpos - mid) / half_range,

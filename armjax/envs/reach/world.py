@@ -16,7 +16,7 @@ import numpy as np
 
 from armjax import kinematics, physics as physics_lib, robots
 from armjax.envs.base import Env, PhysicsState
-from armjax.envs.reach import obstacles as obstacles_lib, self_collision
+from armjax.envs.reach import obstacles as obstacles_lib, observation, self_collision
 from armjax.envs.reach.config import OBSTACLE_SLOTS, ReachConfig
 from armjax.envs.reach.scene import Scene
 
@@ -48,6 +48,7 @@ class ArmWorld(Env):
         self.obstacles = obstacles_lib.make(c, self.chain)
         self.scene = Scene(self.model, self.chain, c, self.self_collision)
         self.joint_low, self.joint_high = self.scene.lo, self.scene.hi
+        self.turns = observation.turn_joints(c, self.joint_low, self.joint_high)  # joints of more than a turn
         self.step_size = jnp.asarray(self.velocity_limits, jnp.float32) * c.ctrl_dt
         self.workspace_radius = float(np.linalg.norm(np.asarray(self.chain.ee_pos(jnp.zeros(self.model.nq)))))
 
