@@ -12,12 +12,16 @@
 #   brax:       armjax vs Brax PPO, both on MJX, at 4096 and 16384 envs
 #   workspace:  `python train.py env=arm_reach_workspace` timed whole, then its
 #               1000 held-out pairs, seeds $WORKSPACE_SEEDS (default "0 1")
+#   profile:    where a start spends its time (benchmarks/profile.py), cold and
+#               warm, for arm_reach and arm_reach_workspace
+#   arms:       arm_reach_workspace on each other shipped arm (extra overrides:
+#               $ARM_OVERRIDES), then the planner-guided stack on the Panda
 set -euo pipefail
 export PYTHONUNBUFFERED=1
 # the parent of --cold-warm must not take the GPU's memory from its children
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 sections=("$@")
-[ ${#sections[@]} -eq 0 ] && sections=(env train solve obstacles brax workspace)
+[ ${#sections[@]} -eq 0 ] && sections=(env train solve obstacles brax workspace profile arms)
 for section in "${sections[@]}"; do
   case "$section" in
     env) python benchmarks/env_throughput.py --backends chain mjx --envs 4096 16384 65536 --repeats 3 ;;
@@ -31,6 +35,18 @@ for section in "${sections[@]}"; do
       python benchmarks/compare_brax.py --envs 4096 --armjax-budget 60 --brax-budget 100 --tag "$tag-4096" ;;
     # shellcheck disable=SC2086  # a list of seeds
     workspace) python benchmarks/obstacles.py --env arm_reach_workspace --seeds ${WORKSPACE_SEEDS:-0 1} --timeout 900 ;;
-    *) echo "gpu_suite.sh: unknown section '$section' (choose from: env train solve obstacles brax workspace)" >&2; exit 2 ;;
+    profile)
+      for task in arm_reach arm_reach_workspace; do
+        python benchmarks/profile.py --env "$task" --whole cold-warm --repeats 3 --timeout 900
+      done ;;
+    arms)
+      for robot in ur5e panda; do
+        # shellcheck disable=SC2086  # a list of overrides
+        python benchmarks/obstacles.py --env arm_reach_workspace --seeds 0 --timeout 900 --tag "$robot-$(python -c \
+          'from benchmarks.common import machine_tag; print(machine_tag())')" -- robot=$robot ${ARM_OVERRIDES:-}
+      done
+      python benchmarks/stack.py --seeds 0 --workers "$(nproc)" --robot panda ;;
+    *) echo "gpu_suite.sh: unknown section '$section' (choose from: env train solve obstacles brax workspace profile arms)" >&2
+       exit 2 ;;
   esac
 done
