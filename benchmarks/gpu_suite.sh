@@ -40,10 +40,11 @@ for section in "${sections[@]}"; do
         python benchmarks/profile.py --env "$task" --whole cold-warm --repeats 3 --timeout 900
       done ;;
     arms)
+      tag=$(python -c 'from benchmarks.common import machine_tag; print(machine_tag())')
       for robot in ur5e panda; do
         # shellcheck disable=SC2086  # a list of overrides
-        python benchmarks/obstacles.py --env arm_reach_workspace --seeds 0 --timeout 900 --tag "$robot-$(python -c \
-          'from benchmarks.common import machine_tag; print(machine_tag())')" -- robot=$robot ${ARM_OVERRIDES:-}
+        python benchmarks/obstacles.py --env arm_reach_workspace --seeds 0 --timeout 900 --tag "$robot-$tag" \
+          -- robot=$robot ${ARM_OVERRIDES:-}
       done
       python benchmarks/stack.py --seeds 0 --workers "$(nproc)" --robot panda ;;
     *) echo "gpu_suite.sh: unknown section '$section' (choose from: env train solve obstacles brax workspace profile arms)" >&2

@@ -40,14 +40,15 @@ def _kernels() -> tuple:
 
 
 def observe(out: np.ndarray, static: np.ndarray, at: np.ndarray, q: np.ndarray, qvel: np.ndarray,
-            prev_action: np.ndarray, ee: np.ndarray, target: np.ndarray, mid_half: np.ndarray, scalars: np.ndarray,
-            link_slot: np.ndarray, centres: np.ndarray, used: np.ndarray, self_pairs: np.ndarray, plan: np.ndarray,
-            lookahead: np.ndarray, step_size: np.ndarray, ctrl: np.ndarray, step: int) -> None:
+            prev_action: np.ndarray, ee: np.ndarray, target: np.ndarray, mid_half: np.ndarray, turns: np.ndarray,
+            scalars: np.ndarray, link_slot: np.ndarray, centres: np.ndarray, used: np.ndarray, self_pairs: np.ndarray,
+            plan: np.ndarray, lookahead: np.ndarray, step_size: np.ndarray, ctrl: np.ndarray, step: int) -> None:
     """One observation frame into `out` (frame_size,) float32: `static` (the
     scene's features), then each feature `at` (`frame_offsets`) says is
-    there, as `TaskModel.observe` computes it. Absent parts take empty arrays."""
-    _kernels()[0](out, static, at, q, qvel, prev_action, ee, target, mid_half, scalars, link_slot, centres, used,
-                  self_pairs, plan, lookahead, step_size, ctrl, step)
+    there, as `TaskModel.observe` computes it (`turns`: the env's
+    `turn_joints`). Absent parts take empty arrays."""
+    _kernels()[0](out, static, at, q, qvel, prev_action, ee, target, mid_half, turns, scalars, link_slot, centres,
+                  used, self_pairs, plan, lookahead, step_size, ctrl, step)
 
 
 def command(ctrl: np.ndarray, action: np.ndarray, step_size: np.ndarray, lo: np.ndarray, hi: np.ndarray,

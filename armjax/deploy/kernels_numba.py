@@ -19,7 +19,7 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 @njit
-def _base(out, at, q, qvel, prev_action, ee, target, mid_half, s):
+def _base(out, at, q, qvel, prev_action, ee, target, mid_half, turns, s):
     r = s[0]
     for a in range(mid_half.shape[1]):
         out[at[0] + a] = (q[a] - mid_half[0, a]) / mid_half[1, a]
@@ -36,12 +36,8 @@ def _base(out, at, q, qvel, prev_action, ee, target, mid_half, s):
     out[at[4]] = np.sqrt(sq) / r
     for a in range(prev_action.shape[0]):
         out[at[5] + a] = prev_action[a]
-    if at[14] >= 0:  # (sin, cos) of each joint whose range spans more than a turn, as `turn_joints`
-        k = at[14]
-        for a in range(mid_half.shape[1]):
-            if 2.0 * mid_half[1, a] > 2.0 * np.pi * 1.01:  # observation.TURN
-                out[k], out[k + 1] = np.sin(q[a]), np.cos(q[a])
-                k += 2
+    for j in range(turns.shape[0]):  # (sin, cos) of each joint of more than a turn (none: the feature is absent)
+        out[at[14] + 2 * j], out[at[14] + 2 * j + 1] = np.sin(q[turns[j]]), np.cos(q[turns[j]])
 
 
 @njit
@@ -83,11 +79,11 @@ def _plan(out, at, plan, lookahead, step_size, ctrl, step):
 
 
 @njit
-def observe(out, static, at, q, qvel, prev_action, ee, target, mid_half, s, link_slot, centres, used,
+def observe(out, static, at, q, qvel, prev_action, ee, target, mid_half, turns, s, link_slot, centres, used,
              self_pairs, plan, lookahead, step_size, ctrl, step):
     for i in range(static.shape[0]):
         out[i] = static[i]
-    _base(out, at, q, qvel, prev_action, ee, target, mid_half, s)
+    _base(out, at, q, qvel, prev_action, ee, target, mid_half, turns, s)
     if at[7] >= 0:
         _obstacles(out, at, ee, link_slot, centres, used, s)
     if at[11] >= 0:

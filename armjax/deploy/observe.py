@@ -176,6 +176,7 @@ class TaskModel:
                 at.pop(name, None)
         self._at = kernels.frame_offsets(at)
         self._mid_half = np.stack([self.mid, self.half])
+        self._turns = np.asarray(env.turns, np.int64)
         self._scalars = np.asarray([self.radius, c.velocity_obs_scale, c.target_fine_scale, c.clearance_obs_scale],
                                    np.float64)
         self._lookahead = np.asarray(self.track.lookahead if self.tracking else (), np.int64)
@@ -186,8 +187,9 @@ class TaskModel:
         base = self._at.copy()
         base[kernels.FEATURES.index("obstacle_position"):] = -1  # the features that read the scene's arrays
         kernels.observe(self._frames[0], np.zeros(self.frame_size), base,
-                        zero, zero, zero, np.zeros(3), np.zeros(3), self._mid_half, self._scalars, *self._empty[:3],
-                        np.zeros(0), self._empty[3], self._lookahead, self.step_size, zero, 0)
+                        zero, zero, zero, np.zeros(3), np.zeros(3), self._mid_half, np.zeros(0, np.int64),
+                        self._scalars, *self._empty[:3], np.zeros(0), self._empty[3], self._lookahead, self.step_size,
+                        zero, 0)
         g = self.geometry
         # the guard's self clearance: the chain, the checked pairs and their summed radii
         self._own_pairs = (g.chain.kernel_args, g.pair_i.astype(np.intp), g.pair_j.astype(np.intp),
@@ -251,7 +253,7 @@ class TaskModel:
         if self.history > 1:
             frames[1:] = frames[:-1]  # the oldest frame out
         kernels.observe(frames[0], self._static, self._at, q, np.asarray(qvel, np.float64),
-                        np.asarray(prev_action, np.float64), m.ee, self._target, self._mid_half,
+                        np.asarray(prev_action, np.float64), m.ee, self._target, self._mid_half, self._turns,
                         self._scalars, link_slot, centres, used, m.self_pairs,
                         self._plan if self.tracking else empty[3], self._lookahead, self.step_size,
                         np.asarray(ctrl, np.float64), step)
